@@ -1,0 +1,1 @@
+"""Env plugins, demo recorders and task splits."""

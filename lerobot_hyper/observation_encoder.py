@@ -1,0 +1,72 @@
+"""Observation features for generated policies: a ResNet per camera plus the flat state vectors.
+
+This is the only part of a decoupled policy that sees observations; it never sees the instruction.
+"""
+
+import torch
+import torchvision
+from torch import Tensor, nn
+
+from lerobot.configs.types import FeatureType, PolicyFeature
+
+from .images import resize_images
+
+BACKBONE_FEATURE_DIMS = {"resnet18": 512, "resnet34": 512, "resnet50": 2048}
+
+
+def _group_norm(channels: int) -> nn.GroupNorm:
+    return nn.GroupNorm(num_groups=max(1, channels // 16), num_channels=channels)
+
+
+def build_backbone(name: str, pretrained_weights: str | None, use_group_norm: bool) -> nn.Module:
+    """A torchvision ResNet trunk with global average pooling, returning (B, feature_dim)."""
+    if name not in BACKBONE_FEATURE_DIMS:
+        raise ValueError(f"vision_backbone='{name}': expected one of {sorted(BACKBONE_FEATURE_DIMS)}.")
+    norm_layer = _group_norm if use_group_norm and pretrained_weights is None else None
+    model = getattr(torchvision.models, name)(weights=pretrained_weights, norm_layer=norm_layer)
+    model.fc = nn.Identity()
+    return model
+
+
+def check_finite(key: str, value: Tensor) -> None:
+    if not torch.isfinite(value).all():
+        raise ValueError(f"'{key}' contains NaN or inf values; expected finite observations.")
+
+
+class ObservationEncoder(nn.Module):
+    """Concatenates [ResNet(camera_1), ..., ResNet(camera_k), state, environment_state]."""
+
+    def __init__(
+        self, input_features: dict[str, PolicyFeature], image_size: int, backbone: str,
+        pretrained_weights: str | None, use_group_norm: bool,
+    ):
+        super().__init__()
+        self.image_keys = [k for k, f in input_features.items() if f.type is FeatureType.VISUAL]
+        self.vector_keys = [k for k, f in input_features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)]
+        self.image_size = image_size
+        # ModuleDict keys may not contain dots; the camera key maps to its backbone by position.
+        self.backbones = nn.ModuleList(
+            build_backbone(backbone, pretrained_weights, use_group_norm) for _ in self.image_keys
+        )
+        self.feature_dim = BACKBONE_FEATURE_DIMS[backbone] * len(self.image_keys) + sum(
+            input_features[k].shape[0] for k in self.vector_keys
+        )
+
+    def forward(self, batch: dict[str, Tensor]) -> Tensor:
+        parts = []
+        for key, backbone in zip(self.image_keys, self.backbones, strict=True):
+            image = self._get(batch, key)
+            parts.append(backbone(resize_images(image, self.image_size)))
+        parts += [self._get(batch, key) for key in self.vector_keys]
+        return torch.cat(parts, dim=-1)
+
+    @staticmethod
+    def _get(batch: dict[str, Tensor], key: str) -> Tensor:
+        if key not in batch:
+            raise KeyError(
+                f"The batch has no '{key}', which this policy was configured with; it has {sorted(batch)}. "
+                "Map differently named cameras with --rename_map."
+            )
+        value = batch[key]
+        check_finite(key, value)
+        return value

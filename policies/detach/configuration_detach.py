@@ -1,0 +1,148 @@
+"""Configuration of DeTaCH (Decoupling Tasks and Control via a meta-gradient Hypernetwork).
+
+Defaults follow the paper (../shared/papers/detach.txt, §3.2, Appendix A.4, A.7.2, A.9): a frozen T5-small text
+encoder, a ResNet-18 visual encoder per camera, a 5-hidden-layer MLP target policy of width 320 (~0.57M generated
+parameters), a 4-layer Weight Initialisation Network and T=3 refinement steps with 128-d tokens and 4 heads, AdamW
+at 1e-4 with weight decay 1e-4 and a cosine schedule.
+"""
+
+from dataclasses import dataclass, field
+
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.types import FeatureType, NormalizationMode
+from lerobot.optim.optimizers import AdamWConfig
+from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
+
+from lerobot_hyper.target_mlp import ACTIVATIONS
+from lerobot_hyper.text_encoders import DEFAULT_TEXT_ENCODER
+
+HYPERNETWORKS = ("detach", "hyperzero")
+
+
+@PreTrainedConfig.register_subclass("detach")
+@dataclass
+class DetachConfig(PreTrainedConfig):
+    # Inputs / outputs
+    n_obs_steps: int = 1
+    chunk_size: int = 10
+    n_action_steps: int = 10
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.MEAN_STD,
+            "STATE": NormalizationMode.MEAN_STD,
+            "ENV": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.MEAN_STD,
+        }
+    )
+
+    # Observation encoder (trained with the hypernetwork; sees observations only, never language)
+    image_size: int = 128
+    vision_backbone: str = "resnet18"
+    # e.g. "ResNet18_Weights.IMAGENET1K_V1" (downloads once; the paper uses ImageNet weights). None: from scratch.
+    pretrained_backbone_weights: str | None = None
+    # GroupNorm instead of BatchNorm when training from scratch (as LeRobot's Diffusion Policy does).
+    use_group_norm: bool = True
+
+    # Frozen text encoder: a transformers id or local path, or "minilm" for the offline all-MiniLM-L6-v2.
+    text_encoder: str = DEFAULT_TEXT_ENCODER
+    text_max_length: int = 32
+
+    # Target policy: an MLP from observation features to an action chunk; all of its weights are generated.
+    target_hidden_dim: int = 320
+    target_num_hidden_layers: int = 5
+    target_activation: str = "relu"
+
+    # Hypernetwork. "detach": WIN + refinement; "hyperzero": a direct MLP generator (the simple baseline).
+    hypernetwork: str = "detach"
+    use_win: bool = True  # False: learned shared initial weights (the paper's "w/o WIN" ablation)
+    num_refinement_steps: int = 3  # 0: WIN only (the paper's "WIN only" ablation)
+    token_dim: int = 128
+    num_heads: int = 4
+    win_num_layers: int = 4
+    ffn_mult: int = 2
+    hyperzero_hidden_dim: int = 48
+    hyperzero_num_layers: int = 5
+
+    # Instructions whose target weights were tuned by `lerobot-hyper-adapt`; their weights are stored in the
+    # checkpoint and used instead of generated ones.
+    adapted_instructions: list[str] = field(default_factory=list)
+
+    # Training
+    loss: str = "mse"  # Eq. 1 of the paper; "l1" as in ACT
+    optimizer_lr: float = 1e-4
+    optimizer_betas: tuple[float, float] = (0.9, 0.999)
+    optimizer_weight_decay: float = 1e-4
+    optimizer_grad_clip_norm: float = 10.0
+    scheduler_warmup_steps: int = 0
+    scheduler_decay_steps: int = 100_000
+    scheduler_decay_lr: float = 1e-6
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.n_action_steps > self.chunk_size:
+            raise ValueError(
+                f"n_action_steps={self.n_action_steps} must be <= chunk_size={self.chunk_size}."
+            )
+        if self.n_obs_steps != 1:
+            raise ValueError(f"n_obs_steps={self.n_obs_steps}: detach uses the current observation only (1).")
+        if self.hypernetwork not in HYPERNETWORKS:
+            raise ValueError(f"hypernetwork='{self.hypernetwork}': expected one of {HYPERNETWORKS}.")
+        if self.target_activation not in ACTIVATIONS:
+            raise ValueError(f"target_activation='{self.target_activation}': expected one of {sorted(ACTIVATIONS)}.")
+        if self.loss not in ("mse", "l1"):
+            raise ValueError(f"loss='{self.loss}': expected 'mse' or 'l1'.")
+        if self.num_refinement_steps < 0:
+            raise ValueError(f"num_refinement_steps={self.num_refinement_steps} must be >= 0.")
+        if self.token_dim % self.num_heads:
+            raise ValueError(f"token_dim={self.token_dim} must be divisible by num_heads={self.num_heads}.")
+        if self.hypernetwork == "hyperzero" and not self.use_win:
+            raise ValueError("use_win=false is an ablation of hypernetwork='detach' only.")
+        if not self.use_win and self.num_refinement_steps == 0:
+            raise ValueError("use_win=false with num_refinement_steps=0 would ignore the instruction entirely.")
+        if len(set(self.adapted_instructions)) != len(self.adapted_instructions):
+            raise ValueError("adapted_instructions contains duplicates.")
+
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(
+            lr=self.optimizer_lr,
+            betas=self.optimizer_betas,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> CosineDecayWithWarmupSchedulerConfig:
+        return CosineDecayWithWarmupSchedulerConfig(
+            peak_lr=self.optimizer_lr,
+            decay_lr=self.scheduler_decay_lr,
+            num_warmup_steps=self.scheduler_warmup_steps,
+            num_decay_steps=self.scheduler_decay_steps,
+        )
+
+    def validate_features(self) -> None:
+        if self.action_feature is None:
+            raise ValueError("detach needs an 'action' output feature; the dataset/env provides none.")
+        has_state = self.robot_state_feature is not None or self.env_state_feature is not None
+        if not self.image_features and not has_state:
+            raise ValueError(
+                "detach needs at least one observation input: a camera ('observation.image' or "
+                "'observation.images.<camera>'), 'observation.state' or 'observation.environment_state'; "
+                f"got input_features={sorted(self.input_features or {})}."
+            )
+        for key, feature in self.image_features.items():
+            if len(feature.shape) != 3 or feature.shape[0] != 3:
+                raise ValueError(f"Camera feature '{key}' has shape {feature.shape}; expected (3, H, W).")
+        for key, feature in (self.input_features or {}).items():
+            if feature.type in (FeatureType.STATE, FeatureType.ENV) and len(feature.shape) != 1:
+                raise ValueError(f"State feature '{key}' has shape {feature.shape}; expected a flat vector.")
+
+    @property
+    def observation_delta_indices(self) -> None:
+        return None
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        return list(range(self.chunk_size))
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None

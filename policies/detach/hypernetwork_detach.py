@@ -1,0 +1,192 @@
+"""DeTaCH's hypernetwork: Weight Initialisation Network + T learned refinement steps (paper §3.2, A.4, A.9).
+
+Parameters of every target layer are tokenised row-wise (one token per output neuron, from [W_i[j] | b_i[j]]);
+activations are tokenised per neuron. One refinement step simulates a forward pass (parameter tokens query the
+previous layer's activations), a backward pass (Jacobian estimates and a chain rule, all cross-attention), turns the
+pseudo-gradient tokens into row updates with a meta-network MLP, and adds them to the weights (Algorithm 1).
+"""
+
+import math
+
+import torch
+from torch import Tensor, nn
+
+from lerobot_hyper.attention import CrossAttentionBlock, padding_mask, sinusoidal_positions
+from lerobot_hyper.target_mlp import GeneratedWeights, MLPShape, kaiming_rows
+from lerobot_hyper.text_encoders import EncodedText
+
+
+def _mlp(in_dim: int, hidden: int, out_dim: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(in_dim, hidden), nn.GELU(), nn.Linear(hidden, out_dim))
+
+
+def _row_queries(shape: MLPShape, dim: int) -> nn.ParameterList:
+    """Learnable query per output row of every layer, started at fixed position codes plus a layer offset."""
+    queries = []
+    for i in range(shape.num_layers):
+        rows = shape.layer(i)[1]
+        layer_code = sinusoidal_positions(shape.num_layers, dim)[i]
+        queries.append(nn.Parameter(sinusoidal_positions(rows, dim) + layer_code))
+    return nn.ParameterList(queries)
+
+
+def _init_row_head(head: nn.Linear, fan_in: int, gain: float) -> None:
+    """Hyperfan-in style: unit-variance tokens give generated W with variance gain / fan_in, zero biases."""
+    std = math.sqrt(gain / (head.in_features * fan_in))
+    nn.init.normal_(head.weight[:-1], std=std)
+    nn.init.zeros_(head.weight[-1])
+    nn.init.zeros_(head.bias)
+
+
+class WeightInitNetwork(nn.Module):
+    """theta^0 = WIN(e_l): a transformer over row query tokens with cross-attention to the instruction tokens."""
+
+    def __init__(self, shape: MLPShape, text_dim: int, dim: int, num_layers: int, num_heads: int, ffn_mult: int):
+        super().__init__()
+        self.shape = shape
+        self.text_proj = nn.Linear(text_dim, dim)
+        self.row_queries = _row_queries(shape, dim)
+        layer = nn.TransformerDecoderLayer(
+            dim, num_heads, dim_feedforward=ffn_mult * dim, dropout=0.0, batch_first=True, norm_first=True
+        )
+        self.decoder = nn.TransformerDecoder(layer, num_layers, norm=nn.LayerNorm(dim))
+        self.row_heads = nn.ModuleList()
+        for i in range(shape.num_layers):
+            fan_in, _ = shape.layer(i)
+            head = nn.Linear(dim, fan_in + 1)
+            _init_row_head(head, fan_in, gain=2.0 if i < shape.num_layers - 1 else 1.0)
+            self.row_heads.append(head)
+
+    def forward(self, text: EncodedText) -> GeneratedWeights:
+        count = text.tokens.shape[0]
+        memory = self.text_proj(text.tokens)
+        queries = torch.cat(list(self.row_queries), dim=0).unsqueeze(0).expand(count, -1, -1)
+        rows = self.decoder(queries, memory, memory_key_padding_mask=padding_mask(text.mask))
+        sizes = [self.shape.layer(i)[1] for i in range(self.shape.num_layers)]
+        return [head(part) for head, part in zip(self.row_heads, rows.split(sizes, dim=1), strict=True)]
+
+
+class SharedInitialWeights(nn.Module):
+    """Learned task-independent theta^0 (the "w/o WIN" ablation, HyPoGen's initialisation)."""
+
+    def __init__(self, shape: MLPShape):
+        super().__init__()
+        self.rows = nn.ParameterList([nn.Parameter(r) for r in kaiming_rows(shape)])
+
+    def forward(self, text: EncodedText) -> GeneratedWeights:
+        count = text.tokens.shape[0]
+        return [r.expand(count, -1, -1) for r in self.rows]
+
+
+class RefinementStep(nn.Module):
+    """One simulated optimisation step: forward simulator, backward simulator and meta-network (Eqs. 11-13)."""
+
+    def __init__(self, shape: MLPShape, dim: int, num_heads: int, ffn_mult: int):
+        super().__init__()
+        self.shape = shape
+
+        def block() -> CrossAttentionBlock:
+            return CrossAttentionBlock(dim, num_heads, ffn_mult)
+
+        self.input_activation = block()  # tau_0 = CrossAttn(input-neuron tokens, e_l)
+        self.forward_sim = block()  # tau_i = CrossAttn(omega_i, tau_{i-1})
+        self.output_gradient = block()  # dL/dz_n = CrossAttn(tau_n, e_l): the task defines the loss
+        self.jacobian_activation = block()  # dz_i/dz_{i-1} = CrossAttn(omega_i, tau_{i-1})
+        self.jacobian_parameter = block()  # dz_i/dtheta_i = CrossAttn(tau_{i-1}, omega_i)
+        self.chain_rule = block()  # dL/dz_{i-1} from dL/dz_i and dz_i/dz_{i-1}
+        self.parameter_gradient = block()  # grad omega_i = CrossAttn(dL/dz_i, dz_i/dtheta_i)
+        self.layer_codes = nn.Parameter(sinusoidal_positions(shape.num_layers, dim))
+        # Meta-network: pseudo-gradient row tokens -> row updates. Zero output init: a fresh step is the identity.
+        self.update_heads = nn.ModuleList()
+        for i in range(shape.num_layers):
+            head = _mlp(dim, dim, shape.layer(i)[0] + 1)
+            nn.init.zeros_(head[-1].weight)
+            nn.init.zeros_(head[-1].bias)
+            self.update_heads.append(head)
+
+    def forward(
+        self, weights: GeneratedWeights, row_tokens: list[Tensor], input_tokens: Tensor, text_tokens: Tensor,
+        text_padding: Tensor,
+    ) -> GeneratedWeights:
+        n = self.shape.num_layers
+        omega = [tokens + self.layer_codes[i] for i, tokens in enumerate(row_tokens)]
+        # Forward simulation: activations of every layer, as neuron tokens.
+        tau = [self.input_activation(input_tokens, text_tokens, text_padding)]
+        for i in range(n):
+            tau.append(self.forward_sim(omega[i], tau[i]))
+        # Backward simulation, output to input.
+        upstream = self.output_gradient(tau[n], text_tokens, text_padding)
+        updates: list[Tensor] = [None] * n  # type: ignore[list-item]
+        for i in reversed(range(n)):
+            jac_param = self.jacobian_parameter(tau[i], omega[i])
+            grad_rows = self.parameter_gradient(upstream, jac_param)
+            updates[i] = self.update_heads[i](grad_rows)
+            if i > 0:
+                # Shapes force the queries to index layer i's inputs; the upstream gradient rides in the keys.
+                jac_act = self.jacobian_activation(omega[i], tau[i])
+                upstream = self.chain_rule(tau[i], jac_act + upstream)
+        return [w + u for w, u in zip(weights, updates, strict=True)]
+
+
+class DetachHypernetwork(nn.Module):
+    """H_phi: instruction features -> all target weights, theta^T = refine^T(WIN(e_l))."""
+
+    def __init__(
+        self, shape: MLPShape, text_dim: int, dim: int, num_heads: int, ffn_mult: int, win_num_layers: int,
+        num_refinement_steps: int, use_win: bool,
+    ):
+        super().__init__()
+        self.shape = shape
+        self.initial = (
+            WeightInitNetwork(shape, text_dim, dim, win_num_layers, num_heads, ffn_mult)
+            if use_win
+            else SharedInitialWeights(shape)
+        )
+        self.steps = nn.ModuleList(RefinementStep(shape, dim, num_heads, ffn_mult) for _ in range(num_refinement_steps))
+        if num_refinement_steps:
+            self.text_proj = nn.Linear(text_dim, dim)
+            self.input_neurons = nn.Parameter(sinusoidal_positions(shape.dims[0], dim))
+            # Row tokeniser (MLP encoder per layer), shared by all steps: the parameter space is the same.
+            self.row_encoders = nn.ModuleList(_mlp(shape.layer(i)[0] + 1, dim, dim) for i in range(shape.num_layers))
+
+    def forward(self, text: EncodedText) -> GeneratedWeights:
+        weights = self.initial(text)
+        if not self.steps:
+            return weights
+        text_tokens = self.text_proj(text.tokens)
+        text_padding = padding_mask(text.mask)
+        input_tokens = self.input_neurons.unsqueeze(0).expand(text.tokens.shape[0], -1, -1)
+        for step in self.steps:
+            row_tokens = [encoder(rows) for encoder, rows in zip(self.row_encoders, weights, strict=True)]
+            weights = step(weights, row_tokens, input_tokens, text_tokens, text_padding)
+        return weights
+
+
+class HyperZeroGenerator(nn.Module):
+    """Direct MLP generator (HyperZero): pooled instruction embedding -> MLP -> one linear head per layer."""
+
+    def __init__(self, shape: MLPShape, text_dim: int, hidden_dim: int, num_layers: int):
+        super().__init__()
+        self.shape = shape
+        layers: list[nn.Module] = []
+        width = text_dim
+        for _ in range(num_layers):
+            layers += [nn.Linear(width, hidden_dim), nn.ReLU()]
+            width = hidden_dim
+        self.body = nn.Sequential(*layers, nn.LayerNorm(hidden_dim))
+        self.heads = nn.ModuleList()
+        for i in range(shape.num_layers):
+            fan_in, fan_out = shape.layer(i)
+            head = nn.Linear(hidden_dim, fan_out * (fan_in + 1))
+            std = math.sqrt((2.0 if i < shape.num_layers - 1 else 1.0) / (hidden_dim * fan_in))
+            nn.init.normal_(head.weight, std=std)
+            nn.init.zeros_(head.bias)
+            self.heads.append(head)
+
+    def forward(self, text: EncodedText) -> GeneratedWeights:
+        z = self.body(text.pooled())
+        rows = []
+        for i, head in enumerate(self.heads):
+            fan_in, fan_out = self.shape.layer(i)
+            rows.append(head(z).view(-1, fan_out, fan_in + 1))
+        return rows

@@ -1,0 +1,175 @@
+"""DeTaCH policy: language generates the weights of a visuomotor MLP that sees observations only.
+
+Training: per batch, text features and target weights are computed once per distinct instruction, then each
+sample runs its instruction's MLP (grouped batched matmul). Acting: weights are generated once per instruction and
+cached ("generate once, act many"); `select_action` runs the observation encoder and the target MLP only.
+"""
+
+from collections import deque
+from importlib.resources import files
+
+import torch
+import torch.nn.functional as F
+from huggingface_hub import ModelCard, ModelCardData
+from torch import Tensor, nn
+
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION
+
+from lerobot_hyper.instruction_cache import GeneratedCache, TextFeatureCache, unique_instructions
+from lerobot_hyper.observation_encoder import ObservationEncoder
+from lerobot_hyper.target_mlp import GeneratedWeights, MLPShape, run_target_mlp
+from lerobot_hyper.text_encoders import FrozenTextEncoder
+
+from .configuration_detach import DetachConfig
+from .hypernetwork_detach import DetachHypernetwork, HyperZeroGenerator
+
+TASK = "task"
+ACTION_IS_PAD = f"{ACTION}_is_pad"
+
+
+class DetachPolicy(PreTrainedPolicy):
+    config_class = DetachConfig
+    name = "detach"
+
+    def __init__(self, config: DetachConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        if not isinstance(config, DetachConfig):
+            raise TypeError(
+                f"DetachPolicy needs a DetachConfig, got {type(config).__name__} (type "
+                f"'{getattr(config, 'type', '?')}'): --policy.path must point at a detach checkpoint."
+            )
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.observation_encoder = ObservationEncoder(
+            config.input_features, config.image_size, config.vision_backbone,
+            config.pretrained_backbone_weights, config.use_group_norm,
+        )
+        self.action_dim = config.action_feature.shape[0]
+        self.target_shape = MLPShape.build(
+            self.observation_encoder.feature_dim, config.target_hidden_dim, config.target_num_hidden_layers,
+            config.chunk_size * self.action_dim,
+        )
+        encoder = FrozenTextEncoder(config.text_encoder, config.text_max_length)
+        self.text_features = TextFeatureCache(lambda: encoder)
+        self.hypernetwork = self._build_hypernetwork(encoder.dim)
+        # Tuned target weights of adapted instructions (filled by lerobot-hyper-adapt, restored by load).
+        self.adapted_weights = nn.ModuleList(
+            nn.ParameterList(torch.zeros(1, fan_out, fan_in + 1) for fan_in, fan_out in self._layer_sizes())
+            for _ in config.adapted_instructions
+        )
+        self.adapted_weights.requires_grad_(False)
+        self._generated = GeneratedCache()
+        self.reset()
+
+    def _layer_sizes(self) -> list[tuple[int, int]]:
+        return [self.target_shape.layer(i) for i in range(self.target_shape.num_layers)]
+
+    def _build_hypernetwork(self, text_dim: int) -> nn.Module:
+        c = self.config
+        if c.hypernetwork == "hyperzero":
+            return HyperZeroGenerator(self.target_shape, text_dim, c.hyperzero_hidden_dim, c.hyperzero_num_layers)
+        return DetachHypernetwork(
+            self.target_shape, text_dim, c.token_dim, c.num_heads, c.ffn_mult, c.win_num_layers,
+            c.num_refinement_steps, c.use_win,
+        )
+
+    def get_optim_params(self) -> list[nn.Parameter]:
+        return [p for p in self.parameters() if p.requires_grad]
+
+    def reset(self) -> None:
+        self._action_queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
+
+    # ---- weights -------------------------------------------------------------------------------------------
+    def generate_weights(self, instructions: list[str]) -> GeneratedWeights:
+        """Target weights for distinct instructions, (U, out, in + 1) per layer, differentiable."""
+        device = next(self.hypernetwork.parameters()).device
+        return self.hypernetwork(self.text_features(instructions, device))
+
+    def set_adapted_weights(self, instruction: str, weights: GeneratedWeights) -> None:
+        """Store tuned target weights for `instruction`; they replace generated ones from now on."""
+        if instruction not in self.config.adapted_instructions:
+            self.config.adapted_instructions.append(instruction)
+            self.adapted_weights.append(nn.ParameterList(torch.zeros_like(w) for w in weights))
+            self.adapted_weights.requires_grad_(False)
+        slot = self.adapted_weights[self.config.adapted_instructions.index(instruction)]
+        with torch.no_grad():
+            for stored, new in zip(slot, weights, strict=True):
+                stored.copy_(new.detach())
+        self._generated.clear()
+
+    def _weights_for(self, instruction: str) -> GeneratedWeights:
+        if instruction in self.config.adapted_instructions:
+            return list(self.adapted_weights[self.config.adapted_instructions.index(instruction)])
+        with torch.no_grad():
+            return self._generated.get_or_create(
+                self.hypernetwork, instruction, lambda: self.generate_weights([instruction])
+            )
+
+    def cached_weights(self, instructions: list[str]) -> GeneratedWeights:
+        """Inference path: per-instruction weights from the cache, stacked for the distinct instructions."""
+        per_instruction = [self._weights_for(text) for text in instructions]
+        if len(per_instruction) == 1:
+            return per_instruction[0]
+        return [torch.cat(layer, dim=0) for layer in zip(*per_instruction, strict=True)]
+
+    # ---- acting --------------------------------------------------------------------------------------------
+    def _action_chunk(self, batch: dict[str, Tensor], weights: GeneratedWeights, group: Tensor) -> Tensor:
+        features = self.observation_encoder(batch)
+        out = run_target_mlp(features, weights, group.to(features.device), self.config.target_activation)
+        return out.view(features.shape[0], self.config.chunk_size, self.action_dim)
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        self.eval()
+        instructions, group = unique_instructions(batch.get(TASK))
+        return self._action_chunk(batch, self.cached_weights(instructions), group)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        self.eval()
+        if len(self._action_queue) == 0:
+            actions = self.predict_action_chunk(batch)[:, : self.config.n_action_steps]
+            self._action_queue.extend(actions.transpose(0, 1))
+        return self._action_queue.popleft()
+
+    # ---- training ------------------------------------------------------------------------------------------
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        instructions, group = unique_instructions(batch.get(TASK))
+        predicted = self._action_chunk(batch, self.generate_weights(instructions), group)
+        per_sample = action_loss(predicted, batch, self.config.loss)
+        loss = per_sample if reduction == "none" else per_sample.mean()
+        return loss, {f"{self.config.loss}_loss": float(per_sample.mean().detach()), "n_instructions": len(instructions)}
+
+    # ---- Hub -----------------------------------------------------------------------------------------------
+    def generate_model_card(self, dataset_repo_id: str, model_type: str, license: str | None, tags, *args, **kwargs):
+        card_data = ModelCardData(
+            license=license or "apache-2.0",
+            library_name="lerobot",
+            pipeline_tag="robotics",
+            tags=sorted(set(tags or []) | {"robotics", "lerobot", "hypernetwork", model_type}),
+            model_name=model_type,
+            datasets=dataset_repo_id,
+        )
+        template = files("lerobot_policy_hyper.detach").joinpath("model_card_template.md").read_text("utf-8")
+        return ModelCard.from_template(
+            card_data, template_str=template, config=self.config, dataset_repo_id=dataset_repo_id,
+            num_generated_parameters=self.target_shape.num_parameters,
+        )
+
+
+def action_loss(predicted: Tensor, batch: dict[str, Tensor], kind: str) -> Tensor:
+    """Per-sample behaviour-cloning loss over the chunk, ignoring padded steps past the episode end."""
+    if ACTION not in batch:
+        raise KeyError(f"The training batch has no '{ACTION}'; detach learns from demonstrations with actions.")
+    target = batch[ACTION]
+    if target.shape != predicted.shape:
+        raise ValueError(
+            f"'{ACTION}' has shape {tuple(target.shape)}, expected {tuple(predicted.shape)} "
+            "(batch, chunk_size, action_dim): check --policy.chunk_size and the dataset's action feature."
+        )
+    error = F.mse_loss(predicted, target, reduction="none") if kind == "mse" else (predicted - target).abs()
+    if ACTION_IS_PAD in batch:
+        valid = (~batch[ACTION_IS_PAD]).unsqueeze(-1).to(error.dtype)
+        return (error * valid).sum(dim=(1, 2)) / (valid.sum(dim=(1, 2)) * error.shape[-1]).clamp_min(1.0)
+    return error.mean(dim=(1, 2))

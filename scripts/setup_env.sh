@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Creates .venv/ at the repository root with everything this project needs on a CPU Debian 12 / Python 3.11
+# machine without Hub access: lerobot 0.4.4, torch + torchvision, Meta-World + MuJoCo, the offline text encoder,
+# and the apt libraries for offscreen rendering and video decoding. Idempotent: a second run is a quick no-op.
+#
+# Why not `pip install -e .[all]`: lerobot 0.4.4 pins torch<2.11, which on this machine would download a multi-GB
+# torch build; here torch 2.14.1 + torchvision 0.29.1 come from the local wheel store, lerobot goes in --no-deps
+# and its runtime dependencies are listed explicitly in scripts/requirements.txt.
+#
+# Env vars: VENV (default <repo>/.venv), WITH_APT=1, WITH_LIBERO=0.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${VENV:-$ROOT/.venv}"
+WITH_APT="${WITH_APT:-1}"
+WITH_LIBERO="${WITH_LIBERO:-0}"
+PY="${PYTHON:-python3.11}"; command -v "$PY" >/dev/null || PY=python3
+STAMP="$VENV/.setup-stamp"
+want_stamp="$(cat "$ROOT/scripts/setup_env.sh" "$ROOT"/scripts/*.txt "$ROOT/pyproject.toml" "$ROOT/setup.py" | sha256sum | cut -c1-16)-libero$WITH_LIBERO"
+
+if [ "$WITH_APT" = 1 ]; then
+  # EGL/OSMesa for MuJoCo offscreen rendering; FFmpeg 5.1 shared libraries for torchcodec (video datasets).
+  pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 libavcodec59 libavformat59 libavutil57 libswscale6 libavdevice59 libavfilter8 libswresample4"
+  missing=""; for p in $pkgs; do dpkg -s "$p" >/dev/null 2>&1 || missing="$missing $p"; done
+  if [ -n "$missing" ]; then
+    echo "[setup] apt-get install$missing"
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq && apt-get install -y -qq $missing >/dev/null
+  fi
+fi
+
+if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want_stamp" ] && [ -x "$VENV/bin/python" ]; then
+  echo "[setup] $VENV is up to date"
+  exit 0
+fi
+
+[ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
+PIP=("$VENV/bin/python" -m pip --disable-pip-version-check)
+"${PIP[@]}" install -q --upgrade "pip>=24"
+C=(-c "$ROOT/scripts/constraints.txt")
+[ -f "$ROOT/scripts/constraints.txt" ] || C=()
+"${PIP[@]}" install -q "${C[@]}" -r "$ROOT/scripts/requirements.txt"
+# lerobot's own metadata pins torch<2.11 / torchcodec<0.11 / rerun / wandb: install it without its deps
+# (its real runtime deps are in requirements.txt).
+"${PIP[@]}" install -q --no-deps "${C[@]}" -r "$ROOT/scripts/requirements-nodeps.txt"
+if [ "$WITH_LIBERO" = 1 ]; then
+  "${PIP[@]}" install -q --no-deps "${C[@]}" -r "$ROOT/scripts/requirements-libero.txt"
+fi
+"${PIP[@]}" install -q --no-deps -e "$ROOT"
+(cd /tmp && "$VENV/bin/python" -c "import lerobot, torch, torchvision, mujoco, metaworld, lerobot_policy_hyper; print('[setup] lerobot', lerobot.__version__, '| torch', torch.__version__, '| torchvision', torchvision.__version__, '| mujoco', mujoco.__version__)")
+echo "$want_stamp" > "$STAMP"

@@ -1,0 +1,198 @@
+"""The Meta-World demo recorder, run in the real MuJoCo simulator through LeRobot's own Meta-World env (no mocks).
+
+Step counts below are those of Meta-World's scripted experts for this recorder's default seeds (seed 0): reach-v3
+succeeds after 45 steps, push-v3 after 68 and coffee-button-v3 after 29.
+"""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.envs.metaworld import DIFFICULTY_TO_TASKS, TASK_DESCRIPTIONS, MetaworldEnv
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
+
+from lerobot_hyper.images import resize_uint8_hwc
+from lerobot_hyper_envs.metaworld.record import (
+    FPS,
+    MetaworldRecordConfig,
+    MetaworldTasksConfig,
+    episode_seed,
+    main,
+    record,
+)
+from lerobot_hyper_envs.metaworld.splits import SPLITS, resolve_tasks
+
+IMAGE_SIZE = 64
+TWO_TASKS = ["reach-v3", "push-v3"]
+
+
+def cli_args(tasks: str, root, *flags: str) -> list[str]:
+    return [f"--env.task={tasks}", f"--root={root}", f"--image_size={IMAGE_SIZE}", "--episodes_per_task=1", *flags]
+
+
+def column(dataset: LeRobotDataset, key: str) -> torch.Tensor:
+    return torch.stack([dataset[i][key] for i in range(len(dataset))])
+
+
+def as_uint8_hwc(image: torch.Tensor) -> np.ndarray:
+    """Undo LeRobot's uint8 HWC -> float CHW in [0, 1] conversion (exact for PNG-stored frames)."""
+    return (image * 255).round().to(torch.uint8).permute(1, 2, 0).numpy()
+
+
+@pytest.fixture(scope="module")
+def two_task_dataset(tmp_path_factory) -> LeRobotDataset:
+    root = tmp_path_factory.mktemp("metaworld") / "two_tasks"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(sys, "argv", ["lerobot-hyper-record", *cli_args(",".join(TWO_TASKS), root)])
+        main()
+    return LeRobotDataset("local/metaworld_reach-v3_push-v3", root=root)
+
+
+@pytest.mark.slow
+def test_recorded_dataset_has_lerobot_metaworld_features(two_task_dataset):
+    dataset = two_task_dataset
+    assert dataset.fps == FPS == 80
+    assert dataset.meta.robot_type == "sawyer"
+    assert dataset.num_episodes == len(TWO_TASKS)
+    features = dataset.meta.features
+    assert features[OBS_IMAGE]["dtype"] == "image"
+    assert tuple(features[OBS_IMAGE]["shape"]) == (IMAGE_SIZE, IMAGE_SIZE, 3)
+    assert features[OBS_IMAGE]["names"] == ["height", "width", "channels"]
+    for key in (OBS_STATE, ACTION):
+        assert features[key]["dtype"] == "float32" and tuple(features[key]["shape"]) == (4,)
+    assert OBS_ENV_STATE not in features
+
+    item = dataset[0]
+    assert item[OBS_IMAGE].shape == (3, IMAGE_SIZE, IMAGE_SIZE) and item[OBS_IMAGE].dtype == torch.float32
+    assert item[OBS_STATE].shape == (4,) and item[OBS_STATE].dtype == torch.float32
+    actions = column(dataset, ACTION)
+    assert actions.dtype == torch.float32 and actions.abs().max() <= 1.0
+
+    expected_tasks = {TASK_DESCRIPTIONS[task] for task in TWO_TASKS}
+    assert set(dataset.meta.tasks.index) == expected_tasks
+    episode_of_frame = column(dataset, "episode_index").tolist()
+    for i in range(len(dataset)):
+        assert dataset[i]["task"] == TASK_DESCRIPTIONS[TWO_TASKS[episode_of_frame[i]]]
+
+
+@pytest.mark.slow
+def test_first_frame_is_what_lerobot_env_resets_to(two_task_dataset):
+    """Same seed, same LeRobot env, same resize: the frames match exactly (camera, flip and randomisation agree)."""
+    dataset = two_task_dataset
+    for episode_index, task in enumerate(TWO_TASKS):
+        first = dataset[dataset.meta.episodes["dataset_from_index"][episode_index]]
+        env = MetaworldEnv(task=task, obs_type="pixels_agent_pos")
+        seed = episode_seed(0, task, 0)
+        np.random.seed(seed)  # LeRobot 0.4.4's env randomises from NumPy's global RNG; 0.6 from reset(seed)
+        observation, _ = env.reset(seed=seed)
+        env.close()
+        np.testing.assert_array_equal(as_uint8_hwc(first[OBS_IMAGE]), resize_uint8_hwc(observation["pixels"], IMAGE_SIZE))
+        np.testing.assert_array_equal(first[OBS_STATE].numpy(), observation["agent_pos"].astype(np.float32))
+
+
+@pytest.mark.slow
+def test_console_script_records_full_state(tmp_path):
+    root = tmp_path / "reach"
+    result = subprocess.run(
+        ["lerobot-hyper-record", *cli_args("reach-v3", root, "--full_state=true", "--repo_id=local/reach")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert f"output: {root}" in result.stdout
+    assert "reach-v3" in result.stdout and "total" in result.stdout
+
+    dataset = LeRobotDataset("local/reach", root=root)
+    assert dataset.num_episodes == 1
+    assert dataset.meta.features[OBS_ENV_STATE]["dtype"] == "float32"
+    assert tuple(dataset.meta.features[OBS_ENV_STATE]["shape"]) == (39,)
+    env_state = column(dataset, OBS_ENV_STATE)
+    assert env_state.shape == (len(dataset), 39)
+    # LeRobot's agent_pos is the first 4 entries of the raw observation; its second 18-d frame is the previous step's.
+    torch.testing.assert_close(env_state[:, :4], column(dataset, OBS_STATE))
+    torch.testing.assert_close(env_state[1:, 18:36], env_state[:-1, :18])
+
+
+@pytest.mark.slow
+def test_failed_episodes_are_dropped_and_counted(tmp_path):
+    # 45 steps are too few for push-v3 (68) but enough for coffee-button-v3 (29).
+    root = tmp_path / "mixed"
+    cfg = MetaworldRecordConfig(
+        env=MetaworldTasksConfig(task="push-v3,coffee-button-v3"),
+        root=root,
+        episodes_per_task=1,
+        image_size=IMAGE_SIZE,
+        max_episode_steps=45,
+    )
+    push, coffee = record(cfg)
+    assert (push.task, push.recorded, push.failed, push.frames) == ("push-v3", 0, 1, 0)
+    assert (coffee.recorded, coffee.failed) == (1, 0)
+
+    dataset = LeRobotDataset(cfg.repo_id, root=root)
+    assert dataset.num_episodes == 1 and len(dataset) == coffee.frames < 45
+    assert set(column(dataset, "episode_index").tolist()) == {0}
+    assert {dataset[i]["task"] for i in range(len(dataset))} == {TASK_DESCRIPTIONS["coffee-button-v3"]}
+
+
+@pytest.mark.slow
+def test_keep_failed_keeps_failed_episodes_as_video(tmp_path):
+    root = tmp_path / "kept"
+    cfg = MetaworldRecordConfig(
+        env=MetaworldTasksConfig(task="reach-v3"),
+        root=root,
+        episodes_per_task=2,
+        image_size=IMAGE_SIZE,
+        max_episode_steps=3,
+        keep_failed=True,
+        video=True,
+    )
+    (reach,) = record(cfg)
+    assert (reach.recorded, reach.failed, reach.frames) == (2, 2, 6)
+
+    dataset = LeRobotDataset(cfg.repo_id, root=root)
+    assert dataset.meta.features[OBS_IMAGE]["dtype"] == "video"
+    assert dataset.num_episodes == 2 and len(dataset) == 6
+    assert dataset[5][OBS_IMAGE].shape == (3, IMAGE_SIZE, IMAGE_SIZE)
+
+
+@pytest.mark.slow
+def test_all_episodes_failing_is_an_error_and_leaves_nothing(tmp_path):
+    root = tmp_path / "none"
+    cfg = MetaworldRecordConfig(
+        env=MetaworldTasksConfig(task="reach-v3"), root=root, episodes_per_task=2, max_episode_steps=3
+    )
+    with pytest.raises(RuntimeError, match="failed all 2 episode"):
+        record(cfg)
+    assert not root.exists()
+
+
+def test_unknown_task_is_an_error_naming_the_flag(tmp_path):
+    cfg = MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3,fly-v3"), root=tmp_path / "out")
+    with pytest.raises(ValueError, match=r"--env\.task.*fly-v3") as error:
+        record(cfg)
+    assert "MT10" in str(error.value) and "push-v3" in str(error.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_existing_root_is_an_error_naming_the_flag(tmp_path):
+    with pytest.raises(FileExistsError, match="--root"):
+        record(MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3"), root=tmp_path))
+
+
+def test_named_splits():
+    assert len(resolve_tasks("MT10")) == 10
+    assert set(resolve_tasks("MT50")) == set(TASK_DESCRIPTIONS)
+    for benchmark, num_train, num_test in (("ML10", 10, 5), ("ML45", 45, 5)):
+        train, test = resolve_tasks(f"{benchmark}_train"), resolve_tasks(f"{benchmark}_test")
+        assert (len(train), len(test)) == (num_train, num_test)
+        assert not set(train) & set(test)
+    for group, tasks in DIFFICULTY_TO_TASKS.items():
+        assert resolve_tasks(group) == tasks
+    assert all(set(tasks) <= set(TASK_DESCRIPTIONS) for tasks in SPLITS.values())
+    # Comma lists mix splits and tasks, keep the first occurrence order and drop repeats.
+    assert resolve_tasks("reach-v3, ML10_test,reach-v3") == ["reach-v3", *resolve_tasks("ML10_test")]
