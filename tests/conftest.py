@@ -52,3 +52,29 @@ def tiny_dataset_root(tmp_path_factory):
     root = tmp_path_factory.mktemp("datasets") / "tiny"
     make_tiny_dataset(root)
     return root
+
+
+RECORDED_TASKS = ("reach-v3", "button-press-topdown-v3")
+
+
+@pytest.fixture(scope="session")
+def recorded_metaworld_root(tmp_path_factory):
+    """Two Meta-World tasks x 2 scripted-expert episodes, recorded in the real simulator at 32x32."""
+    from lerobot_hyper_envs.metaworld.record import MetaworldRecordConfig, MetaworldTasksConfig, record
+
+    root = tmp_path_factory.mktemp("recorded") / "metaworld"
+    record(
+        MetaworldRecordConfig(
+            env=MetaworldTasksConfig(task=",".join(RECORDED_TASKS)), episodes_per_task=2, root=root,
+            repo_id="local/metaworld_test", image_size=32, seed=0,
+        )
+    )
+    return root
+
+
+# A detach small enough for 2 CPU cores, with every stage of the hypernetwork present.
+SMALL_DETACH_OVERRIDES = {
+    "text_encoder": "minilm", "device": "cpu", "image_size": 32, "chunk_size": 4, "n_action_steps": 4,
+    "target_hidden_dim": 32, "target_num_hidden_layers": 2, "token_dim": 32, "win_num_layers": 1,
+    "num_refinement_steps": 1, "vision_backbone": "resnet18",
+}

@@ -6,6 +6,7 @@ succeeds after 45 steps, push-v3 after 68 and coffee-button-v3 after 29.
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,7 +31,13 @@ TWO_TASKS = ["reach-v3", "push-v3"]
 
 
 def cli_args(tasks: str, root, *flags: str) -> list[str]:
-    return [f"--env.task={tasks}", f"--root={root}", f"--image_size={IMAGE_SIZE}", "--episodes_per_task=1", *flags]
+    return [
+        f"--env.task={tasks}",
+        f"--root={root}",
+        f"--image_size={IMAGE_SIZE}",
+        "--episodes_per_task=1",
+        *flags,
+    ]
 
 
 def column(dataset: LeRobotDataset, key: str) -> torch.Tensor:
@@ -45,9 +52,12 @@ def as_uint8_hwc(image: torch.Tensor) -> np.ndarray:
 @pytest.fixture(scope="module")
 def two_task_dataset(tmp_path_factory) -> LeRobotDataset:
     root = tmp_path_factory.mktemp("metaworld") / "two_tasks"
+    # main() sets its process to one torch thread; give the other tests in this process theirs back.
+    num_threads = torch.get_num_threads()
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(sys, "argv", ["lerobot-hyper-record", *cli_args(",".join(TWO_TASKS), root)])
         main()
+    torch.set_num_threads(num_threads)
     return LeRobotDataset("local/metaworld_reach-v3_push-v3", root=root)
 
 
@@ -82,22 +92,27 @@ def test_recorded_dataset_has_lerobot_metaworld_features(two_task_dataset):
 def test_first_frame_is_what_lerobot_env_resets_to(two_task_dataset):
     """Same seed, same LeRobot env, same resize: the frames match exactly (camera, flip and randomisation agree)."""
     dataset = two_task_dataset
+    episode_of_frame = column(dataset, "episode_index").tolist()
     for episode_index, task in enumerate(TWO_TASKS):
-        first = dataset[dataset.meta.episodes["dataset_from_index"][episode_index]]
+        first = dataset[episode_of_frame.index(episode_index)]
         env = MetaworldEnv(task=task, obs_type="pixels_agent_pos")
         seed = episode_seed(0, task, 0)
         np.random.seed(seed)  # LeRobot 0.4.4's env randomises from NumPy's global RNG; 0.6 from reset(seed)
         observation, _ = env.reset(seed=seed)
         env.close()
-        np.testing.assert_array_equal(as_uint8_hwc(first[OBS_IMAGE]), resize_uint8_hwc(observation["pixels"], IMAGE_SIZE))
+        np.testing.assert_array_equal(
+            as_uint8_hwc(first[OBS_IMAGE]), resize_uint8_hwc(observation["pixels"], IMAGE_SIZE)
+        )
         np.testing.assert_array_equal(first[OBS_STATE].numpy(), observation["agent_pos"].astype(np.float32))
 
 
 @pytest.mark.slow
 def test_console_script_records_full_state(tmp_path):
     root = tmp_path / "reach"
+    # The console script pip installed beside this interpreter (the venv's bin/ need not be on PATH).
+    script = Path(sys.executable).with_name("lerobot-hyper-record")
     result = subprocess.run(
-        ["lerobot-hyper-record", *cli_args("reach-v3", root, "--full_state=true", "--repo_id=local/reach")],
+        [str(script), *cli_args("reach-v3", root, "--full_state=true", "--repo_id=local/reach")],
         capture_output=True,
         text=True,
         timeout=300,

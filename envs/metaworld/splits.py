@@ -1,0 +1,49 @@
+"""Named Meta-World v3 task splits and the resolver that turns a `--env.task` value into task names.
+
+The benchmark splits (MT10, MT50, ML10 and ML45 train/test) come from the installed `metaworld` package's static
+env dicts, so they follow whatever that release defines; building the benchmark objects (`metaworld.MT10()`, ...)
+would instantiate every environment and is much slower. LeRobot's difficulty groups (`easy`, `medium`, `hard`,
+`very_hard`) are the ones `--env.type=metaworld` accepts.
+"""
+
+import metaworld.env_dict as mw_env_dict
+from lerobot.envs.metaworld import DIFFICULTY_TO_TASKS, TASK_DESCRIPTIONS
+
+MT10: list[str] = list(mw_env_dict.MT10_V3)
+MT50: list[str] = list(mw_env_dict.MT50_V3)
+ML10_TRAIN: list[str] = list(mw_env_dict.ML10_V3["train"])
+ML10_TEST: list[str] = list(mw_env_dict.ML10_V3["test"])
+ML45_TRAIN: list[str] = list(mw_env_dict.ML45_V3["train"])
+ML45_TEST: list[str] = list(mw_env_dict.ML45_V3["test"])
+
+SPLITS: dict[str, list[str]] = {
+    "MT10": MT10,
+    "MT50": MT50,
+    "ML10_train": ML10_TRAIN,
+    "ML10_test": ML10_TEST,
+    "ML45_train": ML45_TRAIN,
+    "ML45_test": ML45_TEST,
+    **DIFFICULTY_TO_TASKS,
+}
+
+# A task is usable only if LeRobot's env can build it and describe it in language.
+VALID_TASKS: list[str] = sorted(TASK_DESCRIPTIONS)
+
+
+def resolve_tasks(spec: str) -> list[str]:
+    """Expand a comma list of task names and/or split names into task names (first occurrence order, no repeats).
+
+    Example: `resolve_tasks("ML10_test,reach-v3")` gives the 5 ML10 test tasks followed by `reach-v3`.
+    """
+    items = [item.strip() for item in spec.split(",") if item.strip()]
+    unknown = [item for item in items if item not in SPLITS and item not in TASK_DESCRIPTIONS]
+    if not items or unknown:
+        raise ValueError(
+            f"--env.task={spec!r} must name Meta-World v3 tasks or splits; unknown: {unknown}. "
+            f"Valid splits: {', '.join(SPLITS)}. Valid tasks: {', '.join(VALID_TASKS)}."
+        )
+    tasks = [task for item in items for task in SPLITS.get(item, [item])]
+    invalid = sorted(set(tasks) - set(TASK_DESCRIPTIONS))
+    if invalid:
+        raise ValueError(f"--env.task={spec!r}: the split(s) contain tasks LeRobot cannot run: {invalid}.")
+    return list(dict.fromkeys(tasks))

@@ -1,0 +1,165 @@
+"""`lerobot-hyper-adapt`: few-shot adaptation of a trained detach policy to a new instruction (paper §3.3, Alg. 2).
+
+The frozen hypernetwork generates initial target weights for the new instruction; only those generated weights are
+then tuned by behaviour cloning on K demonstrations (observation encoder and hypernetwork stay frozen). The result
+is a normal checkpoint: `lerobot-eval --policy.path=<output_dir>/pretrained_model` acts with the tuned weights
+whenever the env's task string is that instruction, and with generated weights for every other instruction.
+
+    lerobot-hyper-adapt --policy.path=outputs/train/detach/checkpoints/last/pretrained_model \
+        --dataset.repo_id=local/new_task --dataset.root=data/new_task --dataset.episodes='[0,1,2]' \
+        --steps=1000 --output_dir=outputs/adapt/new_task
+"""
+
+import json
+import logging
+import shutil
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+import lerobot_policy_hyper  # noqa: F401  (registers the policy types when run outside LeRobot's CLIs)
+from lerobot.configs import parser
+from lerobot.configs.default import DatasetConfig
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.datasets.factory import resolve_delta_timestamps
+from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.policies.factory import make_pre_post_processors
+from lerobot.utils.random_utils import set_seed
+
+from lerobot_hyper.target_mlp import run_target_mlp
+
+from .configuration_detach import DetachConfig
+from .modeling_detach import DetachPolicy, action_loss
+
+PRETRAINED_MODEL_DIR = "pretrained_model"
+
+
+@dataclass
+class PolicyPathConfig:
+    path: str  # a detach checkpoint directory (…/pretrained_model) or a Hub repo id
+
+
+@dataclass
+class AdaptConfig:
+    policy: PolicyPathConfig
+    dataset: DatasetConfig
+    output_dir: Path
+    # The instruction to adapt to. Default: the dataset's task, if it has exactly one.
+    instruction: str | None = None
+    steps: int = 1000
+    batch_size: int = 32
+    lr: float = 3e-4
+    seed: int = 1000
+    num_workers: int = 0
+    log_freq: int = 100
+    device: str | None = None
+    extra: dict = field(default_factory=dict)  # free-form notes written to adapt_config.json
+
+
+def load_detach_policy(path: str, device: str | None) -> DetachPolicy:
+    config = PreTrainedConfig.from_pretrained(path)
+    if not isinstance(config, DetachConfig):
+        raise ValueError(
+            f"--policy.path={path} is a '{config.type}' checkpoint; lerobot-hyper-adapt needs a detach checkpoint."
+        )
+    if device:
+        config.device = device
+    return DetachPolicy.from_pretrained(path, config=config)
+
+
+def resolve_instruction(cfg: AdaptConfig, dataset: LeRobotDataset) -> str:
+    if cfg.instruction:
+        return cfg.instruction
+    task_indices = {int(i) for i in dataset.hf_dataset.unique("task_index")}
+    tasks = [task for task, row in dataset.meta.tasks.iterrows() if int(row["task_index"]) in task_indices]
+    if len(tasks) != 1:
+        raise ValueError(
+            f"--instruction is required: the selected episodes have {len(tasks)} tasks {tasks[:5]}, expected one."
+        )
+    return tasks[0]
+
+
+def adapt(cfg: AdaptConfig) -> Path:
+    out_dir = Path(cfg.output_dir)
+    if out_dir.exists():
+        raise FileExistsError(f"--output_dir={out_dir} exists; choose a new directory (nothing is overwritten).")
+    set_seed(cfg.seed)
+    policy = load_detach_policy(cfg.policy.path, cfg.device)
+    preprocessor, postprocessor = make_pre_post_processors(policy.config, pretrained_path=cfg.policy.path)
+    meta = LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision)
+    dataset = LeRobotDataset(
+        cfg.dataset.repo_id, root=cfg.dataset.root, episodes=cfg.dataset.episodes,
+        delta_timestamps=resolve_delta_timestamps(policy.config, meta), revision=cfg.dataset.revision,
+    )
+    instruction = resolve_instruction(cfg, dataset)
+    loader = torch.utils.data.DataLoader(
+        dataset, batch_size=cfg.batch_size, shuffle=True, num_workers=cfg.num_workers, drop_last=False
+    )
+
+    policy.eval().requires_grad_(False)
+    with torch.no_grad():
+        initial = policy.generate_weights([instruction])
+    weights = [torch.nn.Parameter(w.clone()) for w in initial]
+    optimizer = torch.optim.Adam(weights, lr=cfg.lr)
+
+    def loss_on(batch: dict) -> torch.Tensor:
+        batch = preprocessor(batch)
+        with torch.no_grad():
+            features = policy.observation_encoder(batch)
+        chunk = run_target_mlp(features, weights, None, policy.config.target_activation)
+        chunk = chunk.view(features.shape[0], policy.config.chunk_size, policy.action_dim)
+        return action_loss(chunk, batch, policy.config.loss).mean()
+
+    step, first_loss, last_loss = 0, None, None
+    progress = tqdm(total=cfg.steps, desc=f"adapting to {instruction!r}")
+    while step < cfg.steps:
+        for batch in loader:
+            loss = loss_on(batch)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            first_loss = first_loss if first_loss is not None else loss.item()
+            last_loss = loss.item()
+            step += 1
+            progress.update(1)
+            if step % cfg.log_freq == 0:
+                progress.set_postfix(loss=f"{last_loss:.4f}")
+            if step >= cfg.steps:
+                break
+    progress.close()
+
+    policy.set_adapted_weights(instruction, weights)
+    # Write to a temporary sibling first: an interrupted run leaves no half-written checkpoint behind.
+    staging = out_dir.with_name(out_dir.name + ".partial")
+    shutil.rmtree(staging, ignore_errors=True)
+    model_dir = staging / PRETRAINED_MODEL_DIR
+    policy.save_pretrained(model_dir)
+    preprocessor.save_pretrained(model_dir)
+    postprocessor.save_pretrained(model_dir)
+    summary = {
+        **asdict(cfg), "output_dir": str(out_dir), "instruction": instruction, "num_frames": len(dataset),
+        "num_episodes": dataset.num_episodes, "first_loss": first_loss, "final_loss": last_loss,
+    }
+    (staging / "adapt_config.json").write_text(json.dumps(summary, indent=2, default=str))
+    staging.rename(out_dir)
+    print(
+        f"Adapted {instruction!r} on {dataset.num_episodes} episodes ({len(dataset)} frames), {cfg.steps} steps: "
+        f"loss {first_loss:.4f} -> {last_loss:.4f}. Checkpoint: {out_dir / PRETRAINED_MODEL_DIR}"
+    )
+    return out_dir / PRETRAINED_MODEL_DIR
+
+
+@parser.wrap()
+def adapt_cli(cfg: AdaptConfig) -> Path:
+    return adapt(cfg)
+
+
+def main() -> None:
+    logging.basicConfig(level=logging.INFO)
+    adapt_cli()
+
+
+if __name__ == "__main__":
+    main()

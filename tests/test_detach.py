@@ -1,0 +1,287 @@
+"""DeTaCH policy: registration, config, generation semantics, gradients, caching, save/load and bad input."""
+
+import subprocess
+import sys
+
+import pytest
+import torch
+from conftest import SMALL_DETACH_OVERRIDES, TINY_TASKS, make_tiny_dataset
+
+import lerobot_policy_hyper  # noqa: F401
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.datasets.utils import dataset_to_policy_features
+from lerobot.policies.factory import make_policy, make_pre_post_processors
+from lerobot_hyper.target_mlp import run_target_mlp
+from lerobot_hyper.text_encoders import TextEncoderUnavailableError
+from lerobot_policy_hyper.detach.configuration_detach import DetachConfig
+from lerobot_policy_hyper.detach.modeling_detach import DetachPolicy
+
+FEATURES = {
+    "observation.image": PolicyFeature(FeatureType.VISUAL, (3, 32, 32)),
+    "observation.state": PolicyFeature(FeatureType.STATE, (4,)),
+}
+ACTION_FEATURES = {"action": PolicyFeature(FeatureType.ACTION, (4,))}
+
+
+def small_config(**overrides) -> DetachConfig:
+    kwargs = {**SMALL_DETACH_OVERRIDES, "input_features": dict(FEATURES), "output_features": dict(ACTION_FEATURES)}
+    return DetachConfig(**{**kwargs, **overrides})
+
+
+def random_batch(batch_size=6, tasks=TINY_TASKS, chunk=4, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return {
+        "observation.image": torch.rand(batch_size, 3, 32, 32, generator=g),
+        "observation.state": torch.randn(batch_size, 4, generator=g),
+        "action": torch.randn(batch_size, chunk, 4, generator=g),
+        "action_is_pad": torch.zeros(batch_size, chunk, dtype=torch.bool),
+        "task": [tasks[i % len(tasks)] for i in range(batch_size)],
+    }
+
+
+@pytest.fixture(scope="module")
+def policy():
+    torch.manual_seed(0)
+    return DetachPolicy(small_config())
+
+
+def test_discovered_by_lerobot_without_flags():
+    code = (
+        "from lerobot.utils.import_utils import register_third_party_plugins; register_third_party_plugins(); "
+        "from lerobot.configs.policies import PreTrainedConfig; from lerobot.policies.factory import get_policy_class; "
+        "print('detach' in PreTrainedConfig.get_known_choices(), get_policy_class('detach').__name__)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["True", "DetachPolicy"]
+
+
+def test_config_json_round_trip(tmp_path):
+    config = small_config(num_refinement_steps=2, hypernetwork="detach", adapted_instructions=["open the door"])
+    config.save_pretrained(tmp_path)
+    loaded = PreTrainedConfig.from_pretrained(tmp_path)
+    assert isinstance(loaded, DetachConfig)
+    assert loaded == config
+
+
+def test_paper_default_target_size():
+    # 512-d ResNet-18 features + an 8-d state, 7-d action: the paper's ~0.57M generated parameters.
+    config = DetachConfig(
+        text_encoder="minilm", chunk_size=1, n_action_steps=1,
+        input_features={"observation.images.image": PolicyFeature(FeatureType.VISUAL, (3, 128, 128)),
+                        "observation.state": PolicyFeature(FeatureType.STATE, (8,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (7,))},
+    )
+    policy = DetachPolicy(config)
+    assert 0.55e6 < policy.target_shape.num_parameters < 0.6e6
+    assert len(policy.hypernetwork.steps) == 3
+
+
+def test_action_shapes(policy):
+    batch = random_batch()
+    policy.eval()
+    chunk = policy.predict_action_chunk(batch)
+    assert chunk.shape == (6, 4, 4)
+    policy.reset()
+    assert policy.select_action(batch).shape == (6, 4)
+
+
+def test_per_instruction_generation_equals_per_sample_generation(policy):
+    batch = random_batch(batch_size=5, tasks=("a", "b", "a", "c", "b"))
+    with torch.no_grad():
+        features = policy.observation_encoder(batch)
+        distinct = policy.generate_weights(["a", "b", "c"])
+        grouped = run_target_mlp(features, distinct, torch.tensor([0, 1, 0, 2, 1]))
+        per_sample = policy.generate_weights(batch["task"])
+        each = run_target_mlp(features, per_sample, torch.arange(5))
+        alone = torch.cat([run_target_mlp(features[i : i + 1], [w[i : i + 1] for w in per_sample]) for i in range(5)])
+    torch.testing.assert_close(grouped, each, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(grouped, alone, rtol=1e-5, atol=1e-5)
+    assert not torch.allclose(distinct[0][0], distinct[0][1]), "different instructions must get different weights"
+
+
+def test_gradients_reach_hypernetwork_and_visual_encoder_not_text_encoder():
+    torch.manual_seed(0)
+    policy = DetachPolicy(small_config())
+    policy.train()
+    loss, _ = policy.forward(random_batch())
+    loss.backward()
+    hyper_grads = [p.grad for p in policy.hypernetwork.parameters()]
+    assert all(g is not None for g in hyper_grads)
+    assert sum(float(g.abs().sum()) for g in hyper_grads) > 0
+    assert sum(float(p.grad.abs().sum()) for p in policy.observation_encoder.parameters()) > 0
+    text_model = policy.text_features.encoder.model
+    assert all(not p.requires_grad and p.grad is None for p in text_model.parameters())
+    policy_params = {id(p) for p in policy.parameters()}
+    assert not any(id(p) in policy_params for p in text_model.parameters())
+    assert not any(k.startswith("text") for k in policy.state_dict())
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"num_refinement_steps": 0},  # WIN only
+        {"use_win": False, "num_refinement_steps": 1},  # learned shared initial weights
+        {"hypernetwork": "hyperzero", "num_refinement_steps": 0},  # direct MLP generator
+    ],
+)
+def test_ablations_build_and_train(overrides):
+    torch.manual_seed(0)
+    policy = DetachPolicy(small_config(**overrides))
+    loss, _ = policy.forward(random_batch())
+    loss.backward()
+    assert torch.isfinite(loss)
+    assert sum(float(p.grad.abs().sum()) for p in policy.hypernetwork.parameters() if p.grad is not None) > 0
+
+
+def test_weights_cached_per_instruction_and_invalidated_by_updates():
+    torch.manual_seed(0)
+    policy = DetachPolicy(small_config())
+    policy.eval()
+    batch = random_batch()
+    first = policy.predict_action_chunk(batch)
+    assert len(policy._generated) == 2
+    calls = []
+    original = policy.generate_weights
+    policy.generate_weights = lambda texts: calls.append(texts) or original(texts)
+    torch.testing.assert_close(policy.predict_action_chunk(batch), first)
+    assert calls == [], "cached weights must be reused at inference"
+    with torch.no_grad():
+        next(policy.hypernetwork.parameters()).add_(0.1)
+    policy.predict_action_chunk(batch)
+    assert sorted(c[0] for c in calls) == sorted(TINY_TASKS), "a weight change must invalidate the cache"
+
+
+def test_zero_shot_instruction_gets_generated_weights(policy):
+    batch = random_batch(batch_size=2, tasks=("stack the blue cube on the red cube",))
+    policy.eval()
+    chunk = policy.predict_action_chunk(batch)
+    assert chunk.shape == (2, 4, 4) and torch.isfinite(chunk).all()
+
+
+def test_save_load_identical_actions(tmp_path, policy):
+    policy.save_pretrained(tmp_path)
+    loaded = DetachPolicy.from_pretrained(tmp_path)
+    batch = random_batch()
+    policy.eval()
+    loaded.reset()
+    policy.reset()
+    torch.testing.assert_close(loaded.select_action(batch), policy.select_action(batch), rtol=0, atol=0)
+
+
+def test_adapted_weights_survive_save_load(tmp_path, policy):
+    adapted = DetachPolicy(small_config())
+    adapted.load_state_dict(policy.state_dict())
+    tuned = [w + 0.5 for w in adapted.generate_weights(["open the window"])]
+    adapted.set_adapted_weights("open the window", tuned)
+    adapted.save_pretrained(tmp_path)
+    loaded = DetachPolicy.from_pretrained(tmp_path)
+    assert loaded.config.adapted_instructions == ["open the window"]
+    for stored, expected in zip(loaded.cached_weights(["open the window"]), tuned, strict=True):
+        torch.testing.assert_close(stored, expected.detach())
+
+
+def test_training_through_lerobot_dataset_lowers_loss(recorded_metaworld_root):
+    torch.manual_seed(0)
+    dataset_meta = LeRobotDataset("local/metaworld_test", root=recorded_metaworld_root).meta
+    config = DetachConfig(**SMALL_DETACH_OVERRIDES)
+    policy = make_policy(config, ds_meta=dataset_meta)
+    preprocessor, _ = make_pre_post_processors(config, dataset_stats=dataset_meta.stats)
+    dataset = LeRobotDataset(
+        "local/metaworld_test", root=recorded_metaworld_root,
+        delta_timestamps={"action": [i / dataset_meta.fps for i in config.action_delta_indices]},
+    )
+    loader = torch.utils.data.DataLoader(dataset, batch_size=16, shuffle=True, generator=torch.Generator().manual_seed(0))
+    optimizer = torch.optim.AdamW(policy.get_optim_params(), lr=3e-3)
+    fixed = preprocessor(next(iter(loader)))
+    policy.train()
+    with torch.no_grad():
+        before = policy.forward(fixed)[0].item()
+    for step in range(60):
+        batch = next(batches) if step % len(loader) else next(batches := iter(loader))
+        loss, _ = policy.forward(preprocessor(batch))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    with torch.no_grad():
+        after = policy.forward(fixed)[0].item()
+    assert after < 0.6 * before, (before, after)
+
+
+# ---- bad input -------------------------------------------------------------------------------------------------
+
+
+def test_missing_or_empty_task_strings_are_rejected(policy):
+    batch = random_batch()
+    del batch["task"]
+    with pytest.raises(ValueError, match="'task'"):
+        policy.forward(batch)
+    batch = random_batch()
+    batch["task"][2] = ""
+    with pytest.raises(ValueError, match="sample 2"):
+        policy.forward(batch)
+
+
+def test_nan_observation_is_rejected(policy):
+    batch = random_batch()
+    batch["observation.state"][0, 1] = float("nan")
+    with pytest.raises(ValueError, match="observation.state.*NaN"):
+        policy.predict_action_chunk(batch)
+
+
+def test_missing_configured_feature_is_rejected(policy):
+    batch = random_batch()
+    del batch["observation.image"]
+    with pytest.raises(KeyError, match="observation.image"):
+        policy.predict_action_chunk(batch)
+
+
+def test_dataset_without_camera_or_state_is_rejected(tmp_path):
+    with pytest.raises(ValueError, match="at least one observation input"):
+        DetachPolicy(small_config(input_features={}))
+
+
+def test_state_only_dataset_works(tmp_path):
+    root = tmp_path / "state_only"
+    dataset = make_tiny_dataset(root, with_image=False)
+    policy = make_policy(DetachConfig(**SMALL_DETACH_OVERRIDES), ds_meta=dataset.meta)
+    assert policy.observation_encoder.image_keys == []
+    batch = random_batch()
+    del batch["observation.image"]
+    loss, _ = policy.forward(batch)
+    assert torch.isfinite(loss)
+    assert dataset_to_policy_features(dataset.meta.features).keys() >= {"observation.state", "action"}
+
+
+def test_checkpoint_of_another_policy_type_is_rejected(tmp_path):
+    from lerobot.policies.act.configuration_act import ACTConfig
+
+    act_config = ACTConfig(
+        pretrained_backbone_weights=None, dim_model=32, n_heads=2, dim_feedforward=32, n_encoder_layers=1,
+        chunk_size=4, n_action_steps=4, input_features=dict(FEATURES), output_features=dict(ACTION_FEATURES),
+        device="cpu",
+    )
+    act_config.save_pretrained(tmp_path)
+    with pytest.raises(TypeError, match="detach checkpoint"):
+        DetachPolicy.from_pretrained(tmp_path)
+
+
+def test_unreachable_text_encoder_names_the_offline_option():
+    with pytest.raises(TextEncoderUnavailableError, match="minilm"):
+        DetachPolicy(small_config(text_encoder="google-t5/t5-small"))
+
+
+def test_t5_loading_code_runs_on_a_local_checkpoint(tmp_path):
+    from transformers import AutoTokenizer, T5Config, T5Model
+
+    from lerobot_hyper.text_encoders import resolve_text_encoder_path
+
+    # The real T5 loading path (encoder-decoder -> its encoder), exercised on a tiny local T5.
+    config = T5Config(vocab_size=30522, d_model=32, d_kv=8, d_ff=64, num_layers=1, num_heads=4)
+    T5Model(config).save_pretrained(tmp_path)
+    AutoTokenizer.from_pretrained(resolve_text_encoder_path("minilm")).save_pretrained(tmp_path)
+    policy = DetachPolicy(small_config(text_encoder=str(tmp_path)))
+    assert policy.text_features.encoder.dim == 32
+    assert type(policy.text_features.encoder.model).__name__ == "T5Stack"
+    assert policy.predict_action_chunk(random_batch()).shape == (6, 4, 4)
