@@ -1,0 +1,97 @@
+"""Shared core: grouped per-sample linear layers, instruction handling, caches, text encoders, image resize."""
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from lerobot_hyper.images import resize_images, resize_uint8_hwc
+from lerobot_hyper.instruction_cache import GeneratedCache, TextFeatureCache, unique_instructions
+from lerobot_hyper.target_mlp import MLPShape, check_weights_match, grouped_linear, kaiming_rows, run_target_mlp
+from lerobot_hyper.text_encoders import FrozenTextEncoder
+
+
+def test_grouped_linear_matches_a_per_sample_loop_for_uneven_groups():
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(11, 7, generator=g)
+    weight, bias = torch.randn(4, 5, 7, generator=g), torch.randn(4, 5, generator=g)
+    group = torch.tensor([3, 0, 0, 2, 3, 3, 3, 0, 2, 1, 3])
+    expected = torch.stack([weight[k] @ x[i] + bias[k] for i, k in enumerate(group.tolist())])
+    torch.testing.assert_close(grouped_linear(x, weight, bias, group), expected)
+
+
+def test_grouped_linear_gradients_match_the_loop():
+    g = torch.Generator().manual_seed(1)
+    weight = torch.randn(3, 4, 6, generator=g, requires_grad=True)
+    bias = torch.zeros(3, 4, requires_grad=True)
+    x = torch.randn(9, 6, generator=g)
+    group = torch.tensor([0, 1, 2, 0, 1, 2, 2, 2, 0])
+    grouped_linear(x, weight, bias, group).square().sum().backward()
+    grouped_grad = weight.grad.clone()
+    weight.grad = None
+    torch.stack([weight[k] @ x[i] + bias[k] for i, k in enumerate(group.tolist())]).square().sum().backward()
+    torch.testing.assert_close(grouped_grad, weight.grad)
+
+
+def test_target_mlp_shapes_and_parameter_count():
+    shape = MLPShape.build(in_dim=10, hidden_dim=8, num_hidden_layers=2, out_dim=3)
+    assert shape.dims == (10, 8, 8, 3)
+    assert shape.num_parameters == 11 * 8 + 9 * 8 + 9 * 3
+    weights = kaiming_rows(shape, count=2)
+    out = run_target_mlp(torch.randn(5, 10), weights, torch.tensor([0, 1, 1, 0, 1]))
+    assert out.shape == (5, 3)
+    check_weights_match(weights, shape)
+    with pytest.raises(ValueError, match="layer 1 has rows of shape"):
+        check_weights_match([weights[0], weights[0], weights[2]], shape)
+
+
+def test_unique_instructions_dedupes_in_order_and_rejects_bad_tasks():
+    distinct, inverse = unique_instructions(["b", "a", "b", "c"])
+    assert distinct == ["b", "a", "c"] and inverse.tolist() == [0, 1, 0, 2]
+    with pytest.raises(ValueError, match="no 'task'"):
+        unique_instructions(None)
+    with pytest.raises(ValueError, match="sample 1"):
+        unique_instructions(["ok", "  "])
+
+
+def test_generated_cache_drops_values_when_weights_change():
+    module = nn.Linear(2, 2)
+    cache = GeneratedCache()
+    calls = []
+    create = lambda: calls.append(1) or len(calls)  # noqa: E731
+    assert cache.get_or_create(module, "x", create) == 1
+    assert cache.get_or_create(module, "x", create) == 1
+    with torch.no_grad():
+        module.weight.mul_(2)
+    assert cache.get_or_create(module, "x", create) == 2
+    module.load_state_dict(nn.Linear(2, 2).state_dict())
+    assert cache.get_or_create(module, "x", create) == 3
+
+
+def test_minilm_text_features_are_cached_and_deterministic():
+    loads = []
+
+    def factory():
+        loads.append(1)
+        return FrozenTextEncoder("minilm")
+
+    cache = TextFeatureCache(factory)
+    first = cache(["open the drawer", "press the button"], "cpu")
+    second = cache(["press the button"], "cpu")
+    assert loads == [1]
+    assert first.tokens.shape[-1] == 384 and first.mask.dtype == torch.bool
+    length = int(second.mask[0].sum())
+    torch.testing.assert_close(first.tokens[1, :length], second.tokens[0, :length])
+    similar = torch.cosine_similarity(*cache(["open the drawer", "pull the drawer open"], "cpu").pooled(), dim=0)
+    unrelated = torch.cosine_similarity(*cache(["open the drawer", "dunk the basketball"], "cpu").pooled(), dim=0)
+    assert similar > unrelated
+
+
+def test_resize_is_a_noop_at_target_size_and_matches_between_uint8_and_float_paths():
+    frame = np.random.default_rng(0).integers(0, 255, (48, 48, 3), dtype=np.uint8)
+    tensor = torch.from_numpy(frame).permute(2, 0, 1).float() / 255
+    assert resize_images(tensor, 48) is tensor
+    small = resize_uint8_hwc(frame, 16)
+    assert small.shape == (16, 16, 3) and small.dtype == np.uint8
+    from_float = (resize_images(tensor, 16).clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).numpy()
+    np.testing.assert_array_equal(small, from_float)
