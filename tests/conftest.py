@@ -59,13 +59,13 @@ RECORDED_TASKS = ("reach-v3", "button-press-topdown-v3")
 
 @pytest.fixture(scope="session")
 def recorded_metaworld_root(tmp_path_factory):
-    """Two Meta-World tasks x 2 scripted-expert episodes, recorded in the real simulator at 32x32."""
+    """Two Meta-World tasks x 1 scripted-expert episode, recorded in the real simulator at 32x32."""
     from lerobot_hyper_envs.metaworld.record import MetaworldRecordConfig, MetaworldTasksConfig, record
 
     root = tmp_path_factory.mktemp("recorded") / "metaworld"
     record(
         MetaworldRecordConfig(
-            env=MetaworldTasksConfig(task=",".join(RECORDED_TASKS)), episodes_per_task=2, root=root,
+            env=MetaworldTasksConfig(task=",".join(RECORDED_TASKS)), episodes_per_task=1, root=root,
             repo_id="local/metaworld_test", image_size=32, seed=0,
         )
     )

@@ -267,6 +267,19 @@ def test_checkpoint_of_another_policy_type_is_rejected(tmp_path):
         DetachPolicy.from_pretrained(tmp_path)
 
 
+def test_corrupt_or_mismatched_checkpoint_is_rejected(tmp_path, policy):
+    policy.save_pretrained(tmp_path / "corrupt")
+    weights = tmp_path / "corrupt" / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[: 1000])
+    with pytest.raises(ValueError, match="Cannot load detach weights from .*model.safetensors"):
+        DetachPolicy.from_pretrained(tmp_path / "corrupt")
+    # Weights of a differently sized detach do not load silently into random-initialised modules.
+    DetachPolicy(small_config(target_hidden_dim=16)).save_pretrained(tmp_path / "other")
+    policy.config.save_pretrained(tmp_path / "other")
+    with pytest.raises(ValueError, match="Cannot load detach weights"):
+        DetachPolicy.from_pretrained(tmp_path / "other")
+
+
 def test_unreachable_text_encoder_names_the_offline_option():
     with pytest.raises(TextEncoderUnavailableError, match="minilm"):
         DetachPolicy(small_config(text_encoder="google-t5/t5-small"))

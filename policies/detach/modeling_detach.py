@@ -11,6 +11,7 @@ from importlib.resources import files
 import torch
 import torch.nn.functional as F
 from huggingface_hub import ModelCard, ModelCardData
+from safetensors import SafetensorError
 from torch import Tensor, nn
 
 from lerobot.policies.pretrained import PreTrainedPolicy
@@ -73,6 +74,15 @@ class DetachPolicy(PreTrainedPolicy):
             self.target_shape, text_dim, c.token_dim, c.num_heads, c.ffn_mult, c.win_num_layers,
             c.num_refinement_steps, c.use_win,
         )
+
+    @classmethod
+    def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
+        # The state dict is fully determined by the config, so any missing or unexpected key means the file does not
+        # belong to this config: load strictly instead of silently keeping random weights (LeRobot's default).
+        try:
+            return super()._load_as_safetensor(model, model_file, map_location, strict=True)
+        except (RuntimeError, OSError, ValueError, SafetensorError) as err:
+            raise ValueError(f"Cannot load detach weights from {model_file}: {err}") from err
 
     def get_optim_params(self) -> list[nn.Parameter]:
         return [p for p in self.parameters() if p.requires_grad]
