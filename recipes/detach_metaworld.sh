@@ -10,8 +10,11 @@ TASKS="${TASKS:-drawer-close-v3,button-press-topdown-v3}"
 EPISODES="${EPISODES:-10}"
 STEPS="${STEPS:-1500}"
 BATCH_SIZE="${BATCH_SIZE:-32}"
+SAVE_FREQ="${SAVE_FREQ:-$STEPS}"
 EVAL_EPISODES="${EVAL_EPISODES:-3}"
 SEED="${SEED:-1000}"
+IMAGE_SIZE="${IMAGE_SIZE:-64}"            # the recording's resolution
+POLICY_IMAGE_SIZE="${POLICY_IMAGE_SIZE:-$IMAGE_SIZE}"  # what the policy resizes frames to before its ResNet
 OUT="${OUT:-$ROOT/outputs/detach_metaworld_$(date +%Y%m%d_%H%M%S)}"
 DATA="${DATA:-$OUT/data}"
 export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
@@ -20,17 +23,17 @@ if [ -d "$DATA" ]; then
   echo "== 1/3 record: reusing $DATA"
 else
   echo "== 1/3 record: $EPISODES expert episodes per task of $TASKS -> $DATA"
-  "$BIN/lerobot-hyper-record" --env.task="$TASKS" --episodes_per_task="$EPISODES" --image_size=64 \
+  "$BIN/lerobot-hyper-record" --env.task="$TASKS" --episodes_per_task="$EPISODES" --image_size="$IMAGE_SIZE" \
     --root="$DATA" --repo_id=local/detach_metaworld --seed=0
 fi
 
 echo "== 2/3 train: lerobot-train --policy.type=detach, $STEPS steps"
 "$BIN/lerobot-train" --policy.type=detach --dataset.repo_id=local/detach_metaworld --dataset.root="$DATA" \
-  --policy.text_encoder=minilm --policy.device=cpu --policy.push_to_hub=false --policy.image_size=64 \
+  --policy.text_encoder=minilm --policy.device=cpu --policy.push_to_hub=false --policy.image_size="$POLICY_IMAGE_SIZE" \
   --policy.chunk_size=8 --policy.n_action_steps=4 --policy.target_hidden_dim=128 \
   --policy.target_num_hidden_layers=3 --policy.token_dim=64 --policy.win_num_layers=2 \
   --policy.num_refinement_steps=1 --policy.optimizer_lr=3e-4 \
-  --batch_size="$BATCH_SIZE" --steps="$STEPS" --save_freq="$STEPS" --log_freq=100 --num_workers=1 \
+  --batch_size="$BATCH_SIZE" --steps="$STEPS" --save_freq="$SAVE_FREQ" --log_freq=100 --num_workers=1 \
   --seed="$SEED" --wandb.enable=false --output_dir="$OUT/train"
 
 echo "== 3/3 evaluate: lerobot-eval --env.type=metaworld, $EVAL_EPISODES episodes per task"
