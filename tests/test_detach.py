@@ -1,6 +1,7 @@
 """DeTaCH policy: registration, config, generation semantics, gradients, caching, save/load and bad input."""
 
 import subprocess
+from pathlib import Path
 import sys
 
 import pytest
@@ -301,3 +302,27 @@ def test_t5_loading_code_runs_on_a_local_checkpoint(tmp_path):
     assert policy.text_features.encoder.dim == 32
     assert type(policy.text_features.encoder.model).__name__ == "T5Stack"
     assert policy.predict_action_chunk(random_batch()).shape == (6, 4, 4)
+
+
+def test_push_to_hub_uploads_weights_config_and_model_card(tmp_path, policy, monkeypatch):
+    from huggingface_hub import HfApi
+
+    from lerobot.configs.default import DatasetConfig
+    from lerobot.configs.train import TrainPipelineConfig
+
+    uploaded = {}
+
+    def fake_upload_folder(self, *, folder_path, **kwargs):
+        uploaded["files"] = sorted(p.name for p in Path(folder_path).iterdir())
+        uploaded["card"] = (Path(folder_path) / "README.md").read_text()
+        return type("Commit", (), {"repo_url": type("Url", (), {"url": "https://hub/x"})()})()
+
+    # Only the network calls are replaced; LeRobot's push path and our model card run for real.
+    monkeypatch.setattr(HfApi, "create_repo", lambda self, repo_id, **kw: type("Repo", (), {"repo_id": repo_id})())
+    monkeypatch.setattr(HfApi, "upload_folder", fake_upload_folder)
+    policy.config.repo_id = "user/detach_test"
+    cfg = TrainPipelineConfig(dataset=DatasetConfig(repo_id="local/metaworld_test"), policy=policy.config)
+    policy.push_model_to_hub(cfg)
+    assert {"config.json", "model.safetensors", "README.md", "train_config.json"} <= set(uploaded["files"])
+    assert "DeTaCH" in uploaded["card"] and "local/metaworld_test" in uploaded["card"]
+    assert "minilm" in uploaded["card"]
