@@ -9,12 +9,12 @@ BIN="$ROOT/.venv/bin"
 TASKS="${TASKS:-drawer-close-v3,button-press-topdown-v3}"
 EPISODES="${EPISODES:-10}"
 STEPS="${STEPS:-1500}"
-BATCH_SIZE="${BATCH_SIZE:-32}"
+BATCH_SIZE="${BATCH_SIZE:-16}"
 SAVE_FREQ="${SAVE_FREQ:-$STEPS}"
 EVAL_EPISODES="${EVAL_EPISODES:-3}"
 SEED="${SEED:-1000}"
 IMAGE_SIZE="${IMAGE_SIZE:-64}"            # the recording's resolution
-POLICY_IMAGE_SIZE="${POLICY_IMAGE_SIZE:-$IMAGE_SIZE}"  # what the policy resizes frames to before its ResNet
+POLICY_IMAGE_SIZE="${POLICY_IMAGE_SIZE:-32}"  # what the policy resizes frames to before its ResNet
 OUT="${OUT:-$ROOT/outputs/detach_metaworld_$(date +%Y%m%d_%H%M%S)}"
 DATA="${DATA:-$OUT/data}"
 export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
