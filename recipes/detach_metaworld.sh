@@ -36,6 +36,7 @@ echo "== 2/3 train: lerobot-train --policy.type=detach, $STEPS steps"
   --batch_size="$BATCH_SIZE" --steps="$STEPS" --save_freq="$SAVE_FREQ" --log_freq=100 --num_workers=1 \
   --seed="$SEED" --wandb.enable=false --output_dir="$OUT/train"
 
+if [ "${SKIP_EVAL:-0}" = 1 ]; then exit 0; fi
 echo "== 3/3 evaluate: lerobot-eval --env.type=metaworld, $EVAL_EPISODES episodes per task"
 "$BIN/lerobot-eval" --policy.path="$OUT/train/checkpoints/last/pretrained_model" --env.type=metaworld \
   --env.task="$TASKS" --eval.n_episodes="$EVAL_EPISODES" --eval.batch_size=1 --policy.device=cpu \
