@@ -4,6 +4,9 @@ LeRobot's CLIs import this package (its distribution name starts with `lerobot_p
 configuration modules registers `--policy.type=detach` and the other policy types.
 """
 
-from .detach import DetachConfig, make_detach_pre_post_processors
+import lerobot_hyper_envs.cheetah_vel  # noqa: F401  registers --env.type=cheetah_vel for LeRobot's CLIs
 
-__all__ = ["DetachConfig", "make_detach_pre_post_processors"]
+from .detach import DetachConfig, make_detach_pre_post_processors
+from .gen_hyprl import GenHypRLConfig, make_gen_hyprl_pre_post_processors
+
+__all__ = ["DetachConfig", "GenHypRLConfig", "make_detach_pre_post_processors", "make_gen_hyprl_pre_post_processors"]

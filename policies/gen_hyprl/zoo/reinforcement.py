@@ -1,0 +1,57 @@
+"""Zoo policies trained with stable-baselines3 SAC, for tasks without demos (Cheetah-Vel).
+
+SAC's actor (`latent_pi` MLP + `mu` head) is exactly a zoo-architecture MLP: its deterministic action is
+tanh(mu(latent_pi(state))), so saved checkpoints are the actor's Linear layers packed as rows [W | b].
+"""
+
+from collections.abc import Callable
+
+import gymnasium as gym
+import torch
+from gymnasium.wrappers import FlattenObservation
+from torch import nn
+
+from lerobot_hyper.target_mlp import GeneratedWeights
+
+from .format import ZooArchitecture
+
+CheckpointFn = Callable[[int, GeneratedWeights], None]
+
+
+def require_stable_baselines3():
+    try:
+        import stable_baselines3
+    except ImportError as err:
+        raise ImportError(
+            "--source=sac needs stable-baselines3: pip install 'lerobot_policy_hyper[rl]'."
+        ) from err
+    return stable_baselines3
+
+
+def sac_actor_weights(model) -> GeneratedWeights:
+    """The deterministic SAC actor as zoo rows: latent_pi's Linear layers, then mu; each (1, out, in + 1)."""
+    linears = [layer for layer in model.actor.latent_pi if isinstance(layer, nn.Linear)] + [model.actor.mu]
+    return [torch.cat([layer.weight, layer.bias[:, None]], dim=1).detach().clone().unsqueeze(0) for layer in linears]
+
+
+def train_sac(env: gym.Env, architecture: ZooArchitecture, steps: int, checkpoint_steps: set[int], seed: int,
+              on_checkpoint: CheckpointFn, sac_kwargs: dict) -> None:
+    """Train SAC on `env` (dict observation with one state key) and call `on_checkpoint` at the given steps."""
+    sb3 = require_stable_baselines3()
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    if architecture.activation != "relu" or architecture.output_activation != "tanh" or architecture.image_key:
+        raise ValueError("SAC zoo policies are state-only ReLU MLPs with a tanh output (SAC's squashed mean).")
+
+    class SaveCheckpoints(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps in checkpoint_steps:
+                on_checkpoint(self.num_timesteps, sac_actor_weights(self.model))
+            return True
+
+    hidden = list(architecture.dims[1:-1])
+    model = sb3.SAC(
+        "MlpPolicy", FlattenObservation(env), seed=seed, device="cpu", verbose=0,
+        policy_kwargs={"net_arch": {"pi": hidden, "qf": [256, 256]}, "activation_fn": nn.ReLU}, **sac_kwargs,
+    )
+    model.learn(total_timesteps=steps, callback=SaveCheckpoints())
