@@ -1,0 +1,111 @@
+"""Convert a LIBERO LeRobotDataset with other camera names or image sizes into the `lerobot/libero` schema.
+
+The Hub's LIBERO-90 variants name the wrist camera `observation.images.wrist_image` (IPEC-COMMUNITY, yzembodied, ...)
+where `lerobot/libero` and `lerobot-eval --env.type=libero` say `observation.images.image2`. Keys are mapped with
+LeRobot's own rename step and `--rename_map` format (the flag `lerobot-train` and `lerobot-eval` take); images of
+another size are resized with `lerobot_hyper.images.resize_uint8_hwc`. Nothing is re-simulated: such datasets carry no
+simulator states, so this copies frames, actions and task strings. LeRobot v2.1 datasets must first go through
+LeRobot's own `python -m lerobot.datasets.v30.convert_dataset_v21_to_v30`.
+
+(Alternative without a copy: train on the source as it is and evaluate with
+`lerobot-eval --rename_map='{"observation.images.image2": "observation.images.wrist_image"}'`.)
+
+Example:
+    lerobot-hyper-libero-convert --source.repo_id=IPEC-COMMUNITY/libero_90_no_noops_lerobot --source.root=/data/l90 \
+        --rename_map='{"observation.images.wrist_image": "observation.images.image2"}' --root=data/libero90
+"""
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from lerobot.configs import parser
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.datasets.video_utils import VideoEncodingManager
+from lerobot.processor.rename_processor import RenameObservationsProcessorStep
+from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME, OBS_STATE
+from lerobot.utils.utils import init_logging
+from tqdm import tqdm
+
+from lerobot_hyper.images import resize_uint8_hwc
+
+from .schema import FPS, IMAGE_KEYS, IMAGE_SIZE, ROBOT_TYPE, check_libero_features, libero_features
+
+
+@dataclass
+class SourceDatasetConfig:
+    repo_id: str
+    root: Path | None = None
+    # Episode indices to convert (default: all).
+    episodes: list[int] | None = None
+
+
+@dataclass
+class LiberoConvertConfig:
+    source: SourceDatasetConfig
+    # Source key -> lerobot/libero key, as LeRobot's --rename_map.
+    rename_map: dict[str, str] = field(default_factory=dict)
+    repo_id: str = "local/libero_converted"
+    # Output directory; must not exist yet. Defaults to `$HF_LEROBOT_HOME/<repo_id>`.
+    root: Path | None = None
+    video: bool = True
+
+    def __post_init__(self):
+        self.root = HF_LEROBOT_HOME / self.repo_id if self.root is None else Path(self.root)
+
+
+def renamed_features(source: LeRobotDataset, rename_map: dict[str, str]) -> dict[str, dict]:
+    """The source's features under the renamed keys, images counted at the schema's size (they get resized)."""
+    features = RenameObservationsProcessorStep(rename_map=rename_map).observation(dict(source.meta.features))
+    for key in IMAGE_KEYS:
+        if key in features and features[key]["dtype"] in ("image", "video"):
+            features[key] = {**features[key], "shape": (IMAGE_SIZE, IMAGE_SIZE, 3)}
+    return features
+
+
+def to_frame(item: dict, rename: RenameObservationsProcessorStep) -> dict:
+    item = rename.observation(item)
+    frame = {}
+    for key in IMAGE_KEYS:  # the dataset gives float CHW in [0, 1]
+        image = item[key].permute(1, 2, 0).mul(255.0).round().clamp(0, 255).to(torch.uint8).numpy()
+        frame[key] = resize_uint8_hwc(image, IMAGE_SIZE)
+    frame[OBS_STATE] = item[OBS_STATE].numpy().astype(np.float32)
+    frame[ACTION] = item[ACTION].numpy().astype(np.float32)
+    frame["task"] = item["task"]
+    return frame
+
+
+@parser.wrap()
+def convert(cfg: LiberoConvertConfig) -> LeRobotDataset:
+    if cfg.root.exists():
+        raise FileExistsError(f"--root={cfg.root} already exists; pass a directory that does not exist yet.")
+    source = LeRobotDataset(cfg.source.repo_id, root=cfg.source.root, episodes=cfg.source.episodes)
+    check_libero_features(renamed_features(source, cfg.rename_map),
+                          f"--source.repo_id={cfg.source.repo_id} after --rename_map={cfg.rename_map}")
+    rename = RenameObservationsProcessorStep(rename_map=cfg.rename_map)
+    target = LeRobotDataset.create(repo_id=cfg.repo_id, fps=FPS, features=libero_features(cfg.video), root=cfg.root,
+                                   robot_type=source.meta.robot_type or ROBOT_TYPE, use_videos=cfg.video)
+    logging.info(f"Converting {source.num_episodes} episode(s), {source.num_frames} frame(s)")
+    with VideoEncodingManager(target):
+        episode = None
+        for index in tqdm(range(len(source)), desc="frames", unit="frame"):
+            item = source[index]
+            if episode is not None and int(item["episode_index"]) != episode:
+                target.save_episode()
+            episode = int(item["episode_index"])
+            target.add_frame(to_frame(item, rename))
+        target.save_episode()
+    print(f"converted {target.num_episodes} episode(s), {target.num_frames} frame(s) -> {cfg.root}")
+    return target
+
+
+def main():
+    init_logging()
+    torch.set_num_threads(1)
+    convert()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,159 @@
+"""LIBERO: the set-up's config and assets, the demo replay and the converter into the `lerobot/libero` schema, and
+detach trained by `lerobot-train` on a replayed dataset and evaluated by `lerobot-eval --env.type=libero` in the
+LIBERO simulator."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SMALL_DETACH_OVERRIDES
+from libero_demos import write_libero_demo_file
+
+BIN = Path(sys.executable).parent
+NUM_DEMOS, STEPS = 2, 10
+SCHEMA = {
+    "observation.images.image": ("video", [256, 256, 3]),
+    "observation.images.image2": ("video", [256, 256, 3]),
+    "observation.state": ("float32", [8]),
+    "action": ("float32", [7]),
+}
+
+
+def run(*args) -> str:
+    result = subprocess.run([str(a) for a in args], capture_output=True, text=True)
+    assert result.returncode == 0, f"{args[0]} failed:\n{result.stdout[-3000:]}\n{result.stderr[-5000:]}"
+    return result.stdout + result.stderr
+
+
+@pytest.fixture(scope="module")
+def replayed(tmp_path_factory):
+    """(dataset root, instruction, replay output): LIBERO-90 task 0 demos written by the simulator, then replayed."""
+    out = tmp_path_factory.mktemp("libero")
+    instruction = write_libero_demo_file(out / "demo.hdf5", task_id=0, num_demos=NUM_DEMOS, steps=STEPS)
+    printed = run(BIN / "lerobot-hyper-libero-replay", f"--hdf5={out / 'demo.hdf5'}", f"--root={out / 'data'}",
+                  "--repo_id=local/libero_test", "--keep_failed=true")
+    return out / "data", instruction, printed
+
+
+def test_setup_points_hf_libero_at_the_asset_wheels():
+    import lerobot_policy_hyper  # noqa: F401  activates the set-up's LIBERO config, as LeRobot's CLIs do
+    from libero.libero import get_assets_path, get_libero_path
+
+    from lerobot_hyper_envs.libero.config import DEFAULT_CONFIG_DIR, asset_dir
+
+    assert Path(get_libero_path("assets")) == asset_dir()
+    assert Path(get_assets_path()) == asset_dir()
+    assert (asset_dir() / "scenes" / "libero_kitchen_tabletop_base_style.xml").is_file()
+    assert Path(get_libero_path("init_states")).is_dir() and (DEFAULT_CONFIG_DIR / "config.yaml").is_file()
+
+
+def test_replay_writes_the_lerobot_libero_schema(replayed):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root, instruction, printed = replayed
+    info = json.loads((root / "meta" / "info.json").read_text())
+    assert info["codebase_version"] == "v3.0"
+    features = {k: (v["dtype"], v["shape"]) for k, v in info["features"].items() if k in SCHEMA or "." in k}
+    assert features == SCHEMA
+    assert (info["total_episodes"], info["total_frames"]) == (NUM_DEMOS, NUM_DEMOS * STEPS)
+    # The simulator is deterministic: replaying the actions from the first state retraces the recorded states.
+    assert "demo.hdf5" in printed and " 0.00e+00" in printed
+    dataset = LeRobotDataset("local/libero_test", root=root)
+    item = dataset[0]
+    assert item["task"] == instruction
+    assert tuple(item["observation.images.image2"].shape) == (3, 256, 256)
+
+
+def test_replayed_frames_are_what_lerobot_eval_shows_a_policy(replayed, tmp_path):
+    """Frame 0 equals LeRobot's LIBERO eval observation (env + LiberoProcessorStep) in the demo's first state."""
+    import h5py
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.envs.libero import LiberoEnv
+    from lerobot.envs.utils import preprocess_observation
+    from lerobot.processor.env_processor import LiberoProcessorStep
+    from libero.libero import benchmark
+
+    root, _, _ = replayed
+    with h5py.File(root.parent / "demo.hdf5", "r") as f:
+        first_state = np.asarray(f["data/demo_0/states"][0])
+    env = LiberoEnv(benchmark.get_benchmark_dict()["libero_90"](), 0, "libero_90", init_states=False,
+                    num_steps_wait=0, obs_type="pixels_agent_pos")
+    try:
+        env.reset(seed=0)
+        raw = env._format_raw_obs(env._env.set_init_state(first_state))
+    finally:
+        env.close()
+    batched = {"pixels": {k: v[None] for k, v in raw["pixels"].items()},
+               "robot_state": {g: {k: np.asarray(v)[None] for k, v in d.items()} for g, d in raw["robot_state"].items()}}
+    expected = LiberoProcessorStep().observation(preprocess_observation(batched))
+    item = LeRobotDataset("local/libero_test", root=root)[0]
+    np.testing.assert_allclose(item["observation.state"].numpy(), expected["observation.state"][0].numpy(), atol=1e-6)
+    # MP4 is lossy: compare the decoded frame with the simulator's up to compression noise.
+    diff = (item["observation.images.image"] - expected["observation.images.image"][0]).abs().mean().item()
+    assert diff < 0.03, diff
+
+
+def make_wrist_image_source(replayed_root: Path, root: Path, size: int = 128):
+    """The replayed frames under IPEC-COMMUNITY's key `observation.images.wrist_image`, at another size, as PNGs."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_hyper.images import resize_uint8_hwc
+    from lerobot_hyper_envs.libero.schema import libero_features
+
+    features = libero_features(video=False, image_size=size)
+    features["observation.images.wrist_image"] = features.pop("observation.images.image2")
+    source = LeRobotDataset("local/libero_test", root=replayed_root)
+    target = LeRobotDataset.create("local/wrist", fps=10, features=features, root=root, use_videos=False)
+    for index in range(len(source)):
+        item = source[index]
+        if index and item["frame_index"] == 0:
+            target.save_episode()
+        frame = {"observation.state": item["observation.state"].numpy(), "action": item["action"].numpy(),
+                 "task": item["task"]}
+        for src, dst in (("image", "image"), ("image2", "wrist_image")):
+            image = (item[f"observation.images.{src}"].permute(1, 2, 0) * 255).round().byte().numpy()
+            frame[f"observation.images.{dst}"] = resize_uint8_hwc(image, size)
+        target.add_frame(frame)
+    target.save_episode()
+    target.finalize()
+
+
+def test_convert_maps_camera_keys_with_lerobots_rename_map(replayed, tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    make_wrist_image_source(replayed[0], tmp_path / "wrist")
+    args = [BIN / "lerobot-hyper-libero-convert", "--source.repo_id=local/wrist", f"--source.root={tmp_path / 'wrist'}",
+            "--repo_id=local/converted", "--video=false"]
+    failed = subprocess.run([str(a) for a in args + [f"--root={tmp_path / 'bad'}"]], capture_output=True, text=True)
+    assert failed.returncode != 0
+    assert "'observation.images.image2' is missing" in failed.stderr and "--rename_map" in failed.stderr
+    assert "has shape (128, 128, 3), expected (256, 256, 3)" not in failed.stderr  # images are resized, not refused
+
+    run(*args, f"--root={tmp_path / 'out'}",
+        '--rename_map={"observation.images.wrist_image": "observation.images.image2"}')
+    converted = LeRobotDataset("local/converted", root=tmp_path / "out")
+    assert set(SCHEMA) <= set(converted.meta.features)
+    assert "observation.images.wrist_image" not in converted.meta.features
+    assert converted.num_frames == NUM_DEMOS * STEPS and converted.num_episodes == NUM_DEMOS
+    assert tuple(converted[0]["observation.images.image2"].shape) == (3, 256, 256)
+    assert converted[0]["task"] == replayed[1]
+
+
+@pytest.mark.slow
+def test_detach_trains_on_replayed_demos_and_runs_in_lerobot_eval_libero(replayed, tmp_path):
+    root, instruction, _ = replayed
+    policy = [f"--policy.{k}={v}" for k, v in SMALL_DETACH_OVERRIDES.items()] + ["--policy.push_to_hub=false"]
+    run(BIN / "lerobot-train", "--policy.type=detach", *policy, "--dataset.repo_id=local/libero_test",
+        f"--dataset.root={root}", "--batch_size=4", "--steps=2", "--save_freq=2", "--log_freq=1", "--num_workers=0",
+        "--wandb.enable=false", f"--output_dir={tmp_path / 'train'}")
+    checkpoint = tmp_path / "train" / "checkpoints" / "last" / "pretrained_model"
+    run(BIN / "lerobot-eval", f"--policy.path={checkpoint}", "--env.type=libero", "--env.task=libero_90",
+        "--env.task_ids=[0]", "--env.episode_length=8", "--eval.n_episodes=1", "--eval.batch_size=1",
+        "--policy.device=cpu", f"--output_dir={tmp_path / 'eval'}")
+    info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 1
+    assert 0.0 <= info["overall"]["pc_success"] <= 100.0
+    assert [(row["task_group"], row["task_id"]) for row in info["per_task"]] == [("libero_90", 0)]
