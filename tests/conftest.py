@@ -8,8 +8,28 @@ os.environ["TRANSFORMERS_OFFLINE"] = "1"
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
+
+# Verdict of scripts/probe_maniskill_renderer.py, written by the set-up: `ok` or `unavailable: <error>`.
+MANISKILL_RENDERER = Path(sys.prefix) / ".maniskill-renderer"
+
+
+def pytest_collection_modifyitems(config, items):
+    """Run the `maniskill` group where the set-up found a working renderer; elsewhere skip it, saying why."""
+    if MANISKILL_RENDERER.is_file():
+        verdict = MANISKILL_RENDERER.read_text().strip()
+    else:
+        verdict = "not probed: the set-up ran with WITH_MANISKILL=0"
+    if verdict == "ok":
+        return
+    skip = pytest.mark.skip(reason=f"ManiSkill 3 cannot render on this machine ({verdict})")
+    for item in items:
+        if "maniskill" in item.keywords:
+            item.add_marker(skip)
 
 TINY_TASKS = ("reach the red goal", "push the puck to the goal")
 
@@ -78,3 +98,29 @@ SMALL_DETACH_OVERRIDES = {
     "target_hidden_dim": 32, "target_num_hidden_layers": 2, "token_dim": 32, "win_num_layers": 1,
     "num_refinement_steps": 1, "vision_backbone": "resnet18",
 }
+
+
+def run_cli(*args) -> str:
+    """Run a CLI (a path in the venv's bin and its flags); fail the test with its output if it fails."""
+    import subprocess
+
+    result = subprocess.run([str(a) for a in args], capture_output=True, text=True)
+    assert result.returncode == 0, f"{args[0]} failed:\n{result.stdout[-3000:]}\n{result.stderr[-5000:]}"
+    return result.stdout + result.stderr
+
+
+LIBERO_DEMOS, LIBERO_DEMO_STEPS = 2, 10
+
+
+@pytest.fixture(scope="session")
+def libero_replayed(tmp_path_factory):
+    """(dataset root, instruction, printed summary): LIBERO-90 task 0 demo file written by the LIBERO simulator
+    (tests/libero_demos.py), then replayed by `lerobot-hyper-libero-replay` into the lerobot/libero schema."""
+    from libero_demos import write_libero_demo_file
+
+    out = tmp_path_factory.mktemp("libero")
+    instruction = write_libero_demo_file(out / "demo.hdf5", task_id=0, num_demos=LIBERO_DEMOS,
+                                         steps=LIBERO_DEMO_STEPS)
+    printed = run_cli(Path(sys.executable).parent / "lerobot-hyper-libero-replay", f"--hdf5={out / 'demo.hdf5'}",
+                      f"--root={out / 'data'}", "--repo_id=local/libero_test", "--keep_failed=true")
+    return out / "data", instruction, printed

@@ -9,33 +9,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SMALL_DETACH_OVERRIDES
-from libero_demos import write_libero_demo_file
+from conftest import LIBERO_DEMOS, LIBERO_DEMO_STEPS, SMALL_DETACH_OVERRIDES
+from conftest import run_cli as run
 
 BIN = Path(sys.executable).parent
-NUM_DEMOS, STEPS = 2, 10
+NUM_DEMOS, STEPS = LIBERO_DEMOS, LIBERO_DEMO_STEPS
 SCHEMA = {
     "observation.images.image": ("video", [256, 256, 3]),
     "observation.images.image2": ("video", [256, 256, 3]),
     "observation.state": ("float32", [8]),
     "action": ("float32", [7]),
 }
-
-
-def run(*args) -> str:
-    result = subprocess.run([str(a) for a in args], capture_output=True, text=True)
-    assert result.returncode == 0, f"{args[0]} failed:\n{result.stdout[-3000:]}\n{result.stderr[-5000:]}"
-    return result.stdout + result.stderr
-
-
-@pytest.fixture(scope="module")
-def replayed(tmp_path_factory):
-    """(dataset root, instruction, replay output): LIBERO-90 task 0 demos written by the simulator, then replayed."""
-    out = tmp_path_factory.mktemp("libero")
-    instruction = write_libero_demo_file(out / "demo.hdf5", task_id=0, num_demos=NUM_DEMOS, steps=STEPS)
-    printed = run(BIN / "lerobot-hyper-libero-replay", f"--hdf5={out / 'demo.hdf5'}", f"--root={out / 'data'}",
-                  "--repo_id=local/libero_test", "--keep_failed=true")
-    return out / "data", instruction, printed
 
 
 def test_setup_points_hf_libero_at_the_asset_wheels():
@@ -50,10 +34,10 @@ def test_setup_points_hf_libero_at_the_asset_wheels():
     assert Path(get_libero_path("init_states")).is_dir() and (DEFAULT_CONFIG_DIR / "config.yaml").is_file()
 
 
-def test_replay_writes_the_lerobot_libero_schema(replayed):
+def test_replay_writes_the_lerobot_libero_schema(libero_replayed):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    root, instruction, printed = replayed
+    root, instruction, printed = libero_replayed
     info = json.loads((root / "meta" / "info.json").read_text())
     assert info["codebase_version"] == "v3.0"
     features = {k: (v["dtype"], v["shape"]) for k, v in info["features"].items() if k in SCHEMA or "." in k}
@@ -67,7 +51,7 @@ def test_replay_writes_the_lerobot_libero_schema(replayed):
     assert tuple(item["observation.images.image2"].shape) == (3, 256, 256)
 
 
-def test_replayed_frames_are_what_lerobot_eval_shows_a_policy(replayed, tmp_path):
+def test_replayed_frames_are_what_lerobot_eval_shows_a_policy(libero_replayed, tmp_path):
     """Frame 0 equals LeRobot's LIBERO eval observation (env + LiberoProcessorStep) in the demo's first state."""
     import h5py
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -76,7 +60,7 @@ def test_replayed_frames_are_what_lerobot_eval_shows_a_policy(replayed, tmp_path
     from lerobot.processor.env_processor import LiberoProcessorStep
     from libero.libero import benchmark
 
-    root, _, _ = replayed
+    root, _, _ = libero_replayed
     with h5py.File(root.parent / "demo.hdf5", "r") as f:
         first_state = np.asarray(f["data/demo_0/states"][0])
     env = LiberoEnv(benchmark.get_benchmark_dict()["libero_90"](), 0, "libero_90", init_states=False,
@@ -121,10 +105,10 @@ def make_wrist_image_source(replayed_root: Path, root: Path, size: int = 128):
     target.finalize()
 
 
-def test_convert_maps_camera_keys_with_lerobots_rename_map(replayed, tmp_path):
+def test_convert_maps_camera_keys_with_lerobots_rename_map(libero_replayed, tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    make_wrist_image_source(replayed[0], tmp_path / "wrist")
+    make_wrist_image_source(libero_replayed[0], tmp_path / "wrist")
     args = [BIN / "lerobot-hyper-libero-convert", "--source.repo_id=local/wrist", f"--source.root={tmp_path / 'wrist'}",
             "--repo_id=local/converted", "--video=false"]
     failed = subprocess.run([str(a) for a in args + [f"--root={tmp_path / 'bad'}"]], capture_output=True, text=True)
@@ -139,12 +123,12 @@ def test_convert_maps_camera_keys_with_lerobots_rename_map(replayed, tmp_path):
     assert "observation.images.wrist_image" not in converted.meta.features
     assert converted.num_frames == NUM_DEMOS * STEPS and converted.num_episodes == NUM_DEMOS
     assert tuple(converted[0]["observation.images.image2"].shape) == (3, 256, 256)
-    assert converted[0]["task"] == replayed[1]
+    assert converted[0]["task"] == libero_replayed[1]
 
 
 @pytest.mark.slow
-def test_detach_trains_on_replayed_demos_and_runs_in_lerobot_eval_libero(replayed, tmp_path):
-    root, instruction, _ = replayed
+def test_detach_trains_on_replayed_demos_and_runs_in_lerobot_eval_libero(libero_replayed, tmp_path):
+    root, instruction, _ = libero_replayed
     policy = [f"--policy.{k}={v}" for k, v in SMALL_DETACH_OVERRIDES.items()] + ["--policy.push_to_hub=false"]
     run(BIN / "lerobot-train", "--policy.type=detach", *policy, "--dataset.repo_id=local/libero_test",
         f"--dataset.root={root}", "--batch_size=4", "--steps=2", "--save_freq=2", "--log_freq=1", "--num_workers=0",

@@ -1,0 +1,104 @@
+"""`--env.type=maniskill3`: ManiSkill 3 tasks for `lerobot-eval` / `lerobot-train`, with SIMPLER-format observations.
+
+`--env.task` is a comma list of ManiSkill env ids (`PickCube-v1,StackCube-v1`; see `tasks.py`); each is one group of
+`eval_info.json`. `--env.obs_format=bridge|fractal` picks the camera key and state layout of the Bridge or fractal
+LeRobotDatasets (`formats.py`). The type name avoids the substrings "metaworld" and "libero", which LeRobot 0.4/0.5
+route to their own env builders; on those versions `create_envs_routing` makes `make_env` call `create_envs`.
+
+Example:
+    lerobot-eval --policy.path=outputs/detach_ms/checkpoints/last/pretrained_model --env.type=maniskill3 \
+        --env.task=PickCube-v1 --eval.n_episodes=10 --eval.batch_size=1
+"""
+
+from dataclasses import dataclass, field
+from functools import partial
+
+import gymnasium as gym
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+from ..create_envs_routing import lerobot_builds_envs_with_create_envs, route_to_create_envs
+from .formats import ACTION_DIM, STATE_DIM, get_format
+from .tasks import resolve_tasks
+
+ENV_TYPE = "maniskill3"
+GYM_ID = "lerobot_hyper/ManiSkillTask-v0"
+FPS = 20
+
+
+def register_gym_env() -> None:
+    if GYM_ID not in gym.registry:
+        gym.register(id=GYM_ID, entry_point="lerobot_hyper_envs.maniskill.env:ManiSkillTaskEnv",
+                     order_enforce=False, disable_env_checker=True)
+
+
+@EnvConfig.register_subclass(ENV_TYPE)
+@dataclass
+class ManiSkillEnvConfig(EnvConfig):
+    task: str | None = "PickCube-v1"
+    fps: int = FPS
+    # "bridge" (observation.images.image_0, 256x256, euler state) or "fractal" (observation.images.image, 256x320,
+    # quaternion state).
+    obs_format: str = "bridge"
+    # Steps before an episode is cut off (default: ManiSkill's own limit for the task, e.g. 50 for PickCube-v1).
+    episode_length: int | None = None
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+    features_map: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self):
+        fmt = get_format(self.obs_format)
+        self.tasks  # validates --env.task early
+        if self.episode_length is not None and self.episode_length < 1:
+            raise ValueError(f"--env.episode_length must be positive, got {self.episode_length}.")
+        self.features = {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,)),
+            "pixels": PolicyFeature(type=FeatureType.VISUAL, shape=(fmt.height, fmt.width, 3)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(STATE_DIM,)),
+        }
+        self.features_map = {ACTION: ACTION, "pixels": fmt.image_key, "agent_pos": OBS_STATE}
+
+    @property
+    def tasks(self) -> list[str]:
+        return resolve_tasks(self.task)
+
+    @property
+    def package_name(self) -> str:
+        return "lerobot_hyper_envs.maniskill.configuration"
+
+    @property
+    def gym_id(self) -> str:
+        return GYM_ID
+
+    def env_kwargs(self, task: str) -> dict:
+        return {"task": task, "obs_format": self.obs_format, "episode_length": self.episode_length}
+
+    @property
+    def gym_kwargs(self) -> dict:
+        if len(self.tasks) != 1:
+            raise ValueError(f"--env.task={self.task!r} names {len(self.tasks)} tasks, and gym_kwargs describe one; "
+                             "build them with create_envs (what lerobot-eval and lerobot-train do).")
+        return self.env_kwargs(self.tasks[0])
+
+    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+        """{task: {0: vector env of `n_envs` copies of that task}}."""
+        from .env import ManiSkillTaskEnv
+
+        if use_async_envs and n_envs > 1 and not lerobot_builds_envs_with_create_envs():
+            raise ValueError("--eval.use_async_envs=true needs LeRobot >= 0.6: the rollout of this LeRobot reads the "
+                             "task from `env.envs[0]`, which only SyncVectorEnv has.")
+        env_cls = gym.vector.AsyncVectorEnv if use_async_envs and n_envs > 1 else gym.vector.SyncVectorEnv
+        return {
+            task: {0: env_cls([partial(ManiSkillTaskEnv, **self.env_kwargs(task))] * n_envs,
+                              autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)}
+            for task in self.tasks
+        }
+
+    def get_env_processors(self):
+        from lerobot.processor import PolicyProcessorPipeline
+
+        return PolicyProcessorPipeline(steps=[]), PolicyProcessorPipeline(steps=[])
+
+
+register_gym_env()
+route_to_create_envs(ManiSkillEnvConfig)

@@ -1,0 +1,185 @@
+"""Record ManiSkill's motion-planning solutions as a LeRobotDataset in the Bridge or fractal layout.
+
+ManiSkill ships scripted solutions (`mani_skill.examples.motionplanning.panda.solutions`) for its tabletop tasks:
+PickCube, PushCube, StackCube, PullCube. They plan in joint space and drive the robot with `pd_joint_pos`. Every
+planner step is recorded here: the camera frame and the 8-d state the policy sees under `--env.type=maniskill3`
+before the step (same renderer, camera and `formats.end_effector_state`), and as the action the end-effector motion
+that step produced, written in `pd_ee_delta_pose` units (translation / 0.1 m, XYZ-Euler rotation / 0.1 rad, the
+planner's gripper command), the action space `--env.type=maniskill3` executes. A step's end-effector motion is what
+`pd_ee_delta_pose` aims for, not exactly what its controller then achieves, so replaying the actions open loop drifts.
+
+Seeds: episode k of the i-th task of `tasks.SOLUTIONS` resets with `seed + 10000 * i + k`.
+
+Example:
+    lerobot-hyper-maniskill-record --env.task=PickCube-v1,StackCube-v1 --episodes_per_task=10 --root=data/ms_bridge
+"""
+
+import importlib
+import logging
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+from lerobot.configs import parser
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.datasets.video_utils import VideoEncodingManager
+from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME, OBS_STATE
+from lerobot.utils.utils import init_logging
+
+from .env import FPS, first_camera_frame, make_maniskill_env
+from .formats import ACTION_DIM, ACTION_NAMES, STATE_DIM, end_effector_state, get_format
+from .tasks import INSTRUCTIONS, SOLUTIONS, resolve_tasks
+
+SEED_STRIDE = 10_000
+POS_SCALE, ROT_SCALE = 0.1, 0.1  # pd_ee_delta_pose's limits for the Panda (metres, radians per step)
+PLANNER_STEP_LIMIT = 1000  # the solutions take a few hundred steps; ManiSkill's own episode limits are shorter
+
+
+@dataclass
+class ManiSkillTasksConfig:
+    # Comma list of ManiSkill tasks with a motion-planning solution: PickCube-v1, PushCube-v1, StackCube-v1, PullCube-v1.
+    task: str
+
+
+@dataclass
+class ManiSkillRecordConfig:
+    env: ManiSkillTasksConfig
+    episodes_per_task: int = 10
+    # Observation layout: "bridge" (observation.images.image_0) or "fractal" (observation.images.image).
+    obs_format: str = "bridge"
+    repo_id: str | None = None
+    # Output directory; must not exist yet. Defaults to `$HF_LEROBOT_HOME/<repo_id>`.
+    root: Path | None = None
+    seed: int = 0
+    video: bool = False
+    # Keep episodes the solution did not solve (counted as failed either way).
+    keep_failed: bool = False
+
+    def __post_init__(self):
+        get_format(self.obs_format)
+        tasks = resolve_tasks(self.env.task)
+        without = [task for task in tasks if task not in SOLUTIONS]
+        if without:
+            raise ValueError(f"--env.task: ManiSkill has no motion-planning solution for {without}; tasks with one: "
+                             f"{', '.join(SOLUTIONS)}.")
+        if not 1 <= self.episodes_per_task <= SEED_STRIDE:
+            raise ValueError(f"--episodes_per_task must be in [1, {SEED_STRIDE}], got {self.episodes_per_task}.")
+        if self.repo_id is None:
+            self.repo_id = "local/maniskill_" + "_".join(tasks)
+        self.root = HF_LEROBOT_HOME / self.repo_id if self.root is None else Path(self.root)
+
+
+def dataset_features(cfg: ManiSkillRecordConfig) -> dict[str, dict]:
+    fmt = get_format(cfg.obs_format)
+    return {
+        fmt.image_key: {"dtype": "video" if cfg.video else "image", "shape": (fmt.height, fmt.width, 3),
+                        "names": ["height", "width", "channels"]},
+        OBS_STATE: {"dtype": "float32", "shape": (STATE_DIM,), "names": list(fmt.state_names)},
+        ACTION: {"dtype": "float32", "shape": (ACTION_DIM,), "names": list(ACTION_NAMES)},
+    }
+
+
+def end_effector_delta_action(before, after, gripper: float) -> np.ndarray:
+    """The `pd_ee_delta_pose` action that moves the TCP pose `before` to `after` (both in the robot's base frame).
+
+    pd_ee_delta_pose composes targets as p + dp and q = dq * q (rotation about base-aligned axes, dq from XYZ Euler
+    angles), so dp = p_after - p_before and dq = q_after * q_before^-1.
+    """
+    from mani_skill.utils.geometry.rotation_conversions import matrix_to_euler_angles, quaternion_to_matrix
+
+    delta_p = (after.p - before.p)[0] / POS_SCALE
+    rotation = quaternion_to_matrix(after.q) @ quaternion_to_matrix(before.q).transpose(-1, -2)
+    delta_r = matrix_to_euler_angles(rotation, "XYZ")[0] / ROT_SCALE
+    return np.clip(np.concatenate([delta_p.cpu().numpy(), delta_r.cpu().numpy(), [gripper]]), -1, 1).astype(np.float32)
+
+
+class PlannerStepRecorder(gym.Wrapper):
+    """Hands the planner the env and keeps, per step, the policy's view before it and the equivalent ee action."""
+
+    def __init__(self, env, obs_format: str):
+        super().__init__(env)
+        self.format = get_format(obs_format)
+        self.frames: list[dict] = []
+        self.success = False
+
+    def _tcp_at_base(self):
+        agent = self.env.unwrapped.agent
+        return agent.robot.pose.inv() * agent.tcp.pose
+
+    def reset(self, **kwargs):
+        observation, info = self.env.reset(**kwargs)
+        self._observation, self.frames, self.success = observation, [], False
+        return observation, info
+
+    def step(self, action):
+        before = self._tcp_at_base()
+        frame = {self.format.image_key: first_camera_frame(self._observation),
+                 OBS_STATE: end_effector_state(self.env.unwrapped.agent, self.format)}
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        frame[ACTION] = end_effector_delta_action(before, self._tcp_at_base(), float(np.asarray(action)[-1]))
+        self.frames.append(frame)
+        self._observation, self.success = observation, bool(info["success"][0])
+        return observation, reward, terminated, truncated, info
+
+
+@dataclass
+class TaskSummary:
+    task: str
+    recorded: int = 0
+    failed: int = 0
+    frames: int = 0
+
+
+def record_task(dataset: LeRobotDataset, task: str, cfg: ManiSkillRecordConfig) -> TaskSummary:
+    fmt = get_format(cfg.obs_format)
+    solve = importlib.import_module(f"mani_skill.examples.motionplanning.panda.solutions.{SOLUTIONS[task]}").solve
+    env = PlannerStepRecorder(make_maniskill_env(task, "pd_joint_pos", fmt.height, fmt.width, PLANNER_STEP_LIMIT),
+                              cfg.obs_format)
+    summary = TaskSummary(task)
+    try:
+        for episode in range(cfg.episodes_per_task):
+            solve(env, seed=cfg.seed + SEED_STRIDE * list(SOLUTIONS).index(task) + episode)
+            summary.failed += not env.success
+            if (env.success or cfg.keep_failed) and env.frames:
+                for frame in env.frames:
+                    dataset.add_frame({**frame, "task": INSTRUCTIONS[task]})
+                dataset.save_episode()
+                summary.recorded += 1
+                summary.frames += len(env.frames)
+            logging.info(f"{task} episode {episode}: success={env.success}, {len(env.frames)} steps")
+    finally:
+        env.close()
+    return summary
+
+
+@parser.wrap()
+def record(cfg: ManiSkillRecordConfig) -> list[TaskSummary]:
+    if cfg.root.exists():
+        raise FileExistsError(f"--root={cfg.root} already exists; pass a directory that does not exist yet.")
+    dataset = LeRobotDataset.create(repo_id=cfg.repo_id, fps=FPS, features=dataset_features(cfg), root=cfg.root,
+                                    robot_type="panda", use_videos=cfg.video)
+    with VideoEncodingManager(dataset):
+        summaries = [record_task(dataset, task, cfg) for task in resolve_tasks(cfg.env.task)]
+    print(f"\nManiSkill motion-planning demos ({cfg.obs_format} layout), repo_id={cfg.repo_id}")
+    print(f"{'task':<16}  recorded  failed  frames")
+    for s in summaries:
+        print(f"{s.task:<16}  {s.recorded:>8}  {s.failed:>6}  {s.frames:>6}")
+    print(f"output: {cfg.root}")
+    if not any(s.recorded for s in summaries):
+        shutil.rmtree(cfg.root)
+        raise RuntimeError("The motion planner solved no episode, so no dataset was written; pass "
+                           "--keep_failed=true to keep failed ones.")
+    return summaries
+
+
+def main():
+    init_logging()
+    torch.set_num_threads(1)
+    record()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,63 @@
+"""The full-scale recipes of the LIBERO, Meta-World ML45 and SIMPLER-style runs, each run end to end at a tiny size."""
+
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run_recipe(name: str, out: Path, **sizes) -> str:
+    env = {**os.environ, "OUT": str(out), "DEVICE": "cpu", "SMALL": "1", **{k: str(v) for k, v in sizes.items()}}
+    result = subprocess.run(["bash", str(ROOT / "recipes" / name)], capture_output=True, text=True, env=env)
+    assert result.returncode == 0, f"{name} failed:\n{result.stdout[-4000:]}\n{result.stderr[-6000:]}"
+    return result.stdout
+
+
+@pytest.mark.slow
+def test_detach_libero90_recipe(libero_replayed, tmp_path):
+    root, _, _ = libero_replayed
+    printed = run_recipe("detach_libero90.sh", tmp_path, DATASET_REPO_ID="local/libero_test", DATASET_ROOT=root,
+                         WRIST_KEY="observation.images.image2", TRAIN_EPISODES="all", TRAIN_TASK_IDS="[0]",
+                         HELD_OUT_TASK_IDS="[0]", STEPS=2, BATCH_SIZE=4, EVAL_EPISODES=1, EPISODE_LENGTH=4,
+                         ADAPT_STEPS=2, NUM_WORKERS=0)
+    assert printed.count("overall success rate:") == 2  # training tasks, then the adapted held-out task
+    assert (tmp_path / "adapted" / "task0" / "pretrained_model" / "model.safetensors").is_file()
+
+
+def test_libero90_split_is_the_papers():
+    from lerobot_hyper_envs.libero.splits import split_task_ids
+
+    held_out = split_task_ids("held_out")
+    assert held_out == [6, 7, 8, 9, 10, 21, 26, 33, 48, 74]
+    assert len(split_task_ids("train")) == 80 and not set(held_out) & set(split_task_ids("train"))
+
+
+def test_libero90_split_refuses_a_dataset_not_in_task_order(libero_replayed):
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    from lerobot_hyper_envs.libero.splits import split_episodes
+
+    meta = LeRobotDatasetMetadata("local/libero_test", root=libero_replayed[0])
+    with pytest.raises(ValueError, match="has 2 episodes; expected 90 tasks x --episodes_per_task=50"):
+        split_episodes(meta, "train")
+
+
+@pytest.mark.slow
+def test_detach_metaworld_ml45_recipe(tmp_path):
+    printed = run_recipe("detach_metaworld_ml45.sh", tmp_path, TRAIN_TASKS="reach-v3", TEST_TASKS="reach-v3",
+                         EPISODES=1, K_SHOT=1, STEPS=2, BATCH_SIZE=4, ADAPT_STEPS=2, EVAL=0, IMAGE_SIZE=32,
+                         NUM_WORKERS=0)
+    assert "lerobot-eval skipped (EVAL=0)" in printed
+    assert (tmp_path / "adapted" / "reach-v3" / "pretrained_model" / "model.safetensors").is_file()
+
+
+@pytest.mark.slow
+@pytest.mark.maniskill
+def test_hyper_lora_simpler_recipe_up_to_the_base(tmp_path):
+    """The hyper_lora step needs that policy type (issue 6, not on this branch): ADAPTER=none runs the rest."""
+    printed = run_recipe("hyper_lora_simpler.sh", tmp_path, SOURCE_TASKS="PickCube-v1", TARGET_TASKS="PushCube-v1",
+                         EPISODES=1, BASE_STEPS=2, BATCH_SIZE=4, EVAL_EPISODES=1, EPISODE_LENGTH=5, ADAPTER="none")
+    assert "overall success rate:" in printed and "skipped (ADAPTER=none)" in printed
