@@ -23,7 +23,7 @@ def pytest_collection_modifyitems(config, items):
     if MANISKILL_RENDERER.is_file():
         verdict = MANISKILL_RENDERER.read_text().strip()
     else:
-        verdict = "not probed: the set-up ran with WITH_MANISKILL=0"
+        verdict = "not probed: the set-up ran with WITH_MANISKILL=0; run WITH_MANISKILL=1 bash scripts/setup_env.sh"
     if verdict == "ok":
         return
     skip = pytest.mark.skip(reason=f"ManiSkill 3 cannot render on this machine ({verdict})")
