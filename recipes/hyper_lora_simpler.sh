@@ -7,7 +7,7 @@
 # layout). At GPU scale set BASE_DATASET_REPO_ID to a Bridge-format LeRobotDataset (e.g. the Hub's
 # IPEC-COMMUNITY/bridge_orig_lerobot, camera observation.images.image_0) for the base, and EVAL_TASKS to the SIMPLER
 # Bridge scenes (PutCarrotOnPlateInScene-v1, PutSpoonOnTableClothInScene-v1, ...) where their ManiSkill assets are
-# present. The hyper_lora policy type lands with issue 6: ADAPTER=none stops after the base (what this branch tests).
+# present. ADAPTER=none stops after the base; ADAPTER=mt_lora trains the multi-task LoRA baseline instead.
 #
 # Tiny run (tests/test_recipes.py): SOURCE_TASKS=PickCube-v1 TARGET_TASKS=PushCube-v1 EPISODES=1 BASE_STEPS=2 \
 #   ADAPT_STEPS=2 BATCH_SIZE=4 EVAL_EPISODES=1 EPISODE_LENGTH=5 SMALL=1 DEVICE=cpu ADAPTER=none \
@@ -24,7 +24,7 @@ ADAPT_STEPS="${ADAPT_STEPS:-20000}"
 BATCH_SIZE="${BATCH_SIZE:-128}"
 EVAL_EPISODES="${EVAL_EPISODES:-50}"
 EPISODE_LENGTH="${EPISODE_LENGTH:-200}"    # the recorded solutions take longer than ManiSkill's 50-step default
-ADAPTER="${ADAPTER:-hyper_lora}"           # or none
+ADAPTER="${ADAPTER:-hyper_lora}"           # hyper_lora, mt_lora or none
 DEVICE="${DEVICE:-cuda}"
 TEXT_ENCODER="${TEXT_ENCODER:-google-t5/t5-small}"
 OUT="${OUT:-$ROOT/outputs/hyper_lora_simpler_$(date +%Y%m%d_%H%M%S)}"
@@ -68,6 +68,7 @@ evaluate "$BASE_CKPT" "$OUT/eval/base"
 
 if [ "$ADAPTER" = none ]; then echo "== 4/4 skipped (ADAPTER=none)"; exit 0; fi
 echo "== 4/4 train $ADAPTER on the target tasks ($ADAPT_STEPS steps) and lerobot-eval it"
-train local/ms_target "$OUT/data/target" "$ADAPT_STEPS" "$OUT/train/$ADAPTER" --policy.type="$ADAPTER" \
-  --policy.text_encoder="$TEXT_ENCODER" --policy.base_policy_path="$BASE_CKPT"
+ADAPTER_ARGS=(--policy.type="$ADAPTER" --policy.base_policy_path="$BASE_CKPT")
+[ "$ADAPTER" = hyper_lora ] && ADAPTER_ARGS+=(--policy.text_encoder="$TEXT_ENCODER")
+train local/ms_target "$OUT/data/target" "$ADAPT_STEPS" "$OUT/train/$ADAPTER" "${ADAPTER_ARGS[@]}"
 evaluate "$OUT/train/$ADAPTER/checkpoints/last/pretrained_model" "$OUT/eval/$ADAPTER"
