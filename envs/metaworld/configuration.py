@@ -9,7 +9,8 @@ type containing them to their own env builders.
 LeRobot >= 0.6 builds envs with `EnvConfig.create_envs`. LeRobot 0.4/0.5 have no such hook: `make_env` builds an
 unknown type from `gym_id` + `gym_kwargs` as a single vector env of a single task. So that one `lerobot-eval` or
 `lerobot-train --eval_freq` run reports every task there too, importing this module wraps their `make_env` to call
-`create_envs` for this config type (0.6's behaviour); every other config goes to LeRobot's `make_env` unchanged.
+`create_envs` for this config type (0.6's behaviour, `lerobot_hyper_envs.create_envs_routing`); every other config
+goes to LeRobot's `make_env` unchanged.
 In your own code, import `lerobot_policy_hyper` before `from lerobot.envs.factory import make_env` (LeRobot's CLIs
 import it for you), or call `cfg.create_envs(n_envs)` directly.
 
@@ -18,14 +19,14 @@ Example:
         --env.type=mw_multitask --env.task=MT10 --eval.n_episodes=10 --eval.batch_size=10
 """
 
-import functools
-import sys
 from dataclasses import dataclass, field
 
 import gymnasium as gym
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
+
+from ..create_envs_routing import route_to_create_envs
 
 ENV_TYPE = "mw_multitask"
 GYM_ID = "lerobot_hyper/MetaworldTask-v0"
@@ -163,36 +164,5 @@ class MetaworldMultitaskEnvConfig(EnvConfig):
         return PolicyProcessorPipeline(steps=[]), PolicyProcessorPipeline(steps=[])
 
 
-def _lerobot_builds_envs_with_create_envs() -> bool:
-    return "create_envs" in vars(EnvConfig)
-
-
-def _route_make_env_to_create_envs() -> None:
-    """On LeRobot < 0.6, make `make_env` build this config with `create_envs`, as LeRobot >= 0.6 does for all."""
-    if _lerobot_builds_envs_with_create_envs():
-        return
-    from lerobot.envs import factory
-
-    lerobot_make_env = factory.make_env
-    if getattr(lerobot_make_env, "routes_create_envs", False):
-        return
-
-    @functools.wraps(lerobot_make_env)
-    def make_env(cfg, n_envs: int = 1, use_async_envs: bool = False, *args, **kwargs):
-        if isinstance(cfg, MetaworldMultitaskEnvConfig):
-            if n_envs < 1:
-                raise ValueError("`n_envs` must be at least 1")
-            return cfg.create_envs(n_envs=n_envs, use_async_envs=use_async_envs)
-        return lerobot_make_env(cfg, n_envs, use_async_envs, *args, **kwargs)
-
-    make_env.routes_create_envs = True
-    factory.make_env = make_env
-    # The CLIs import `make_env` by name before they import plugins (this module).
-    for module_name in ("lerobot.scripts.lerobot_eval", "lerobot.scripts.lerobot_train"):
-        module = sys.modules.get(module_name)
-        if getattr(module, "make_env", None) is lerobot_make_env:
-            module.make_env = make_env
-
-
 register_gym_env()
-_route_make_env_to_create_envs()
+route_to_create_envs(MetaworldMultitaskEnvConfig)
