@@ -11,11 +11,12 @@ for both.
 import inspect
 import json
 from dataclasses import dataclass, field
+from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
 import draccus
-from huggingface_hub import hf_hub_download
+from huggingface_hub import ModelCard, ModelCardData, hf_hub_download
 from huggingface_hub.utils import HFValidationError, validate_repo_id
 from torch import Tensor, nn
 
@@ -202,3 +203,49 @@ def base_forward(base: PreTrainedPolicy, batch: dict[str, Tensor], reduction: st
 
 def count_parameters(module: nn.Module, trainable_only: bool = True) -> int:
     return sum(p.numel() for p in module.parameters() if p.requires_grad or not trainable_only)
+
+
+class FrozenBasePolicy(PreTrainedPolicy):
+    """An adapter policy around a frozen base (`self.base`): construction, optimiser parameters, reset and the model
+    card. Subclasses set `config_class`, `name` and `model_card_tags`, and ship `model_card_template.md` in their
+    package (filled with the config, the dataset and `model_card_fields()`)."""
+
+    config_class = FrozenBaseConfig  # LeRobot requires both on every subclass; the real ones override them
+    name = "frozen_base"
+    model_card_tags: tuple[str, ...] = ()
+
+    def __init__(self, config: FrozenBaseConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        if not isinstance(config, self.config_class):
+            raise TypeError(
+                f"{type(self).__name__} needs a {self.config_class.__name__}, got {type(config).__name__} (type "
+                f"'{getattr(config, 'type', '?')}'): --policy.path must point at a {self.name} checkpoint."
+            )
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.base = build_base_policy(config)
+
+    def get_optim_params(self) -> list[nn.Parameter]:
+        return [p for p in self.parameters() if p.requires_grad]
+
+    def reset(self) -> None:
+        self.base.reset()
+
+    def model_card_fields(self) -> dict[str, Any]:
+        return {"num_trainable_parameters": count_parameters(self)}
+
+    def generate_model_card(self, dataset_repo_id: str, model_type: str, license: str | None, tags, *args, **kwargs):
+        card_data = ModelCardData(
+            license=license or "apache-2.0",
+            library_name="lerobot",
+            pipeline_tag="robotics",
+            tags=sorted(set(tags or []) | {"robotics", "lerobot", *self.model_card_tags, model_type}),
+            model_name=model_type,
+            datasets=dataset_repo_id,
+        )
+        package = type(self).__module__.rsplit(".", 1)[0]
+        template = files(package).joinpath("model_card_template.md").read_text("utf-8")
+        return ModelCard.from_template(
+            card_data, template_str=template, config=self.config, dataset_repo_id=dataset_repo_id,
+            **self.model_card_fields(),
+        )

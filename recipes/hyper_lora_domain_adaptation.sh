@@ -78,7 +78,9 @@ train() {  # dataset_root repo_id steps seed output_dir policy args...
 }
 
 case "$EVAL_ENV" in
-  mw_multitask) EVAL_ARGS=(--env.type=mw_multitask --env.observation_size="$IMAGE_SIZE" --eval.batch_size="$EVAL_EPISODES") ;;
+  # one simulator process per episode of a batch: both cores render
+  mw_multitask) EVAL_ARGS=(--env.type=mw_multitask --env.observation_size="$IMAGE_SIZE" --eval.batch_size="$EVAL_EPISODES"
+                  --eval.use_async_envs=true) ;;
   metaworld) EVAL_ARGS=(--env.type=metaworld --eval.batch_size=1) ;;
   *) echo "EVAL_ENV=$EVAL_ENV: expected mw_multitask or metaworld" >&2; exit 2 ;;
 esac

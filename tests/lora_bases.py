@@ -76,7 +76,7 @@ def run_cli(name: str, *args: str, timeout: int = 900) -> subprocess.CompletedPr
 def train_cli(policy_args: list[str], dataset_root: Path, output_dir: Path, steps: int = 4) -> Path:
     """`lerobot-train` on the tiny dataset; returns the last checkpoint's pretrained_model directory."""
     run_cli(
-        "lerobot-train", f"--dataset.repo_id=local/tiny", f"--dataset.root={dataset_root}", *policy_args,
+        "lerobot-train", "--dataset.repo_id=local/tiny", f"--dataset.root={dataset_root}", *policy_args,
         "--policy.device=cpu", "--policy.push_to_hub=false", "--batch_size=4", f"--steps={steps}",
         f"--save_freq={steps}", "--num_workers=0", "--wandb.enable=false", f"--output_dir={output_dir}",
     )

@@ -284,6 +284,15 @@ def test_save_load_gives_identical_actions_without_the_base_checkpoint(base_dirs
     assert torch.equal(loaded.predict_action_chunk(batch), policy.predict_action_chunk(batch))
 
 
+def test_model_card_names_base_targets_and_trainable_count(base_dirs):
+    policy = hyper_lora(base_dirs["act"])
+    card = str(policy.generate_model_card("local/tiny", "hyper_lora", None, ["mine"]))
+    assert "Hyper-LoRA policy (hyper_lora)" in card and "pretrained `act` policy" in card
+    assert f"LoRA matrices for {len(policy.targets)} linear layers" in card
+    assert f"Trainable parameters: {count_parameters(policy)}." in card
+    assert all(tag in card for tag in ("- hypernetwork", "- lora", "- mine", "- hyper_lora"))
+
+
 def test_missing_unknown_and_adapter_base_paths_give_clear_errors(tmp_path, base_dirs):
     with pytest.raises(FileNotFoundError, match="base_policy_path='/no/such/checkpoint' does not exist"):
         HyperLoraConfig(base_policy_path="/no/such/checkpoint")

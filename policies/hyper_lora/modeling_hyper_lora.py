@@ -7,16 +7,12 @@ the adapters applied.
 """
 
 from collections.abc import Callable
-from importlib.resources import files
 
 import torch
-from huggingface_hub import ModelCard, ModelCardData
-from torch import Tensor, nn
-
-from lerobot.policies.pretrained import PreTrainedPolicy
+from torch import Tensor
 
 from lerobot_hyper.batched_lora import BatchedLoRA, LowRankAdapters, find_lora_targets
-from lerobot_hyper.frozen_base import base_forward, build_base_policy, count_parameters, unfreeze_base_modules
+from lerobot_hyper.frozen_base import FrozenBasePolicy, base_forward, unfreeze_base_modules
 from lerobot_hyper.instruction_cache import (
     GeneratedCache,
     TextFeatureCache,
@@ -33,20 +29,13 @@ TASK = "task"
 LowRank = tuple[dict[str, Tensor], dict[str, Tensor]]
 
 
-class HyperLoraPolicy(PreTrainedPolicy):
+class HyperLoraPolicy(FrozenBasePolicy):
     config_class = HyperLoraConfig
     name = "hyper_lora"
+    model_card_tags = ("hypernetwork", "lora")
 
     def __init__(self, config: HyperLoraConfig, dataset_stats=None, dataset_meta=None, **kwargs):
-        if not isinstance(config, HyperLoraConfig):
-            raise TypeError(
-                f"HyperLoraPolicy needs a HyperLoraConfig, got {type(config).__name__} (type "
-                f"'{getattr(config, 'type', '?')}'): --policy.path must point at a hyper_lora checkpoint."
-            )
         super().__init__(config)
-        config.validate_features()
-        self.config = config
-        self.base = build_base_policy(config)
         unfreeze_base_modules(self.base, config.trainable_base_modules)
         self.targets = find_lora_targets(self.base, config.lora_target_modules)
         self.lora = BatchedLoRA(self.base, self.targets, config.lora_batch_axis)
@@ -62,12 +51,6 @@ class HyperLoraPolicy(PreTrainedPolicy):
         )
         self._generated = GeneratedCache()
         self._base_caches_fingerprint: tuple[int, ...] | None = None
-
-    def get_optim_params(self) -> list[nn.Parameter]:
-        return [p for p in self.parameters() if p.requires_grad]
-
-    def reset(self) -> None:
-        self.base.reset()
 
     # ---- adapters ------------------------------------------------------------------------------------------
     def generate_adapters(self, instructions: list[str]) -> LowRank:
@@ -126,18 +109,6 @@ class HyperLoraPolicy(PreTrainedPolicy):
         return loss, {**(info or {}), "n_instructions": adapters.num_adapters}
 
     # ---- Hub -----------------------------------------------------------------------------------------------
-    def generate_model_card(self, dataset_repo_id: str, model_type: str, license: str | None, tags, *args, **kwargs):
-        card_data = ModelCardData(
-            license=license or "apache-2.0",
-            library_name="lerobot",
-            pipeline_tag="robotics",
-            tags=sorted(set(tags or []) | {"robotics", "lerobot", "hypernetwork", "lora", model_type}),
-            model_name=model_type,
-            datasets=dataset_repo_id,
-        )
-        template = files("lerobot_policy_hyper.hyper_lora").joinpath("model_card_template.md").read_text("utf-8")
-        return ModelCard.from_template(
-            card_data, template_str=template, config=self.config, dataset_repo_id=dataset_repo_id,
-            num_targets=len(self.targets), num_layers=max(t.layer for t in self.targets) + 1,
-            num_trainable_parameters=count_parameters(self),
-        )
+    def model_card_fields(self) -> dict:
+        layers = max(t.layer for t in self.targets) + 1
+        return {**super().model_card_fields(), "num_targets": len(self.targets), "num_layers": layers}

@@ -5,34 +5,22 @@ LeRobot policy: LoRA and base weights are saved and loaded through the normal `m
 CLI works unchanged. Training and acting are the base's own, with the LoRA in place.
 """
 
-from importlib.resources import files
-
-from huggingface_hub import ModelCard, ModelCardData
 from peft import LoraConfig, inject_adapter_in_model
-from torch import Tensor, nn
-
-from lerobot.policies.pretrained import PreTrainedPolicy
+from torch import Tensor
 
 from lerobot_hyper.batched_lora import find_lora_targets
-from lerobot_hyper.frozen_base import base_forward, build_base_policy, count_parameters, unfreeze_base_modules
+from lerobot_hyper.frozen_base import FrozenBasePolicy, base_forward, unfreeze_base_modules
 
 from .configuration_mt_lora import MtLoraConfig
 
 
-class MtLoraPolicy(PreTrainedPolicy):
+class MtLoraPolicy(FrozenBasePolicy):
     config_class = MtLoraConfig
     name = "mt_lora"
+    model_card_tags = ("lora", "peft")
 
     def __init__(self, config: MtLoraConfig, dataset_stats=None, dataset_meta=None, **kwargs):
-        if not isinstance(config, MtLoraConfig):
-            raise TypeError(
-                f"MtLoraPolicy needs an MtLoraConfig, got {type(config).__name__} (type "
-                f"'{getattr(config, 'type', '?')}'): --policy.path must point at an mt_lora checkpoint."
-            )
         super().__init__(config)
-        config.validate_features()
-        self.config = config
-        self.base = build_base_policy(config)
         # The same layers as hyper_lora's (same regex and checks), handed to peft by exact name.
         self.target_names = [t.name for t in find_lora_targets(self.base, config.lora_target_modules)]
         lora = LoraConfig(
@@ -43,12 +31,6 @@ class MtLoraPolicy(PreTrainedPolicy):
         inject_adapter_in_model(lora, self.base)
         unfreeze_base_modules(self.base, config.trainable_base_modules)
 
-    def get_optim_params(self) -> list[nn.Parameter]:
-        return [p for p in self.parameters() if p.requires_grad]
-
-    def reset(self) -> None:
-        self.base.reset()
-
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         return self.base.predict_action_chunk(batch, **kwargs)
 
@@ -58,17 +40,5 @@ class MtLoraPolicy(PreTrainedPolicy):
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict | None]:
         return base_forward(self.base, batch, reduction)
 
-    def generate_model_card(self, dataset_repo_id: str, model_type: str, license: str | None, tags, *args, **kwargs):
-        card_data = ModelCardData(
-            license=license or "apache-2.0",
-            library_name="lerobot",
-            pipeline_tag="robotics",
-            tags=sorted(set(tags or []) | {"robotics", "lerobot", "lora", "peft", model_type}),
-            model_name=model_type,
-            datasets=dataset_repo_id,
-        )
-        template = files("lerobot_policy_hyper.mt_lora").joinpath("model_card_template.md").read_text("utf-8")
-        return ModelCard.from_template(
-            card_data, template_str=template, config=self.config, dataset_repo_id=dataset_repo_id,
-            num_targets=len(self.target_names), num_trainable_parameters=count_parameters(self),
-        )
+    def model_card_fields(self) -> dict:
+        return {**super().model_card_fields(), "num_targets": len(self.target_names)}
