@@ -346,11 +346,13 @@ def test_trained_checkpoint_evaluates_on_its_own(base_type, trained_checkpoints)
 
 @pytest.mark.slow
 def test_lerobot_eval_runs_a_trained_checkpoint(trained_checkpoints, tmp_path):
-    """The one real 500-step `lerobot-eval` episode of the suite (~2.5 min on 2 CPU cores)."""
+    """The real `lerobot-eval` CLI on the real simulator, in the env the domain-adaptation recipe evaluates with
+    (episodes cut to 50 steps: LeRobot's own env, at 480 px and 500 steps, is covered by test_cli_end_to_end)."""
     run_cli(
-        "lerobot-eval", f"--policy.path={trained_checkpoints['detach']}", "--env.type=metaworld",
-        f"--env.task={METAWORLD_TASK}", "--eval.n_episodes=1", "--eval.batch_size=1", "--policy.device=cpu",
-        f"--output_dir={tmp_path / 'eval'}",
+        "lerobot-eval", f"--policy.path={trained_checkpoints['detach']}", "--env.type=mw_multitask",
+        f"--env.task={METAWORLD_TASK}", "--env.observation_size=32", "--env.episode_length=50",
+        "--eval.n_episodes=2", "--eval.batch_size=2", "--policy.device=cpu", f"--output_dir={tmp_path / 'eval'}",
     )
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
-    assert info["overall"]["n_episodes"] == 1
+    assert info["overall"]["n_episodes"] == 2
+    assert [row["task_group"] for row in info["per_task"]] == [METAWORLD_TASK]
