@@ -4,6 +4,7 @@ motion-planning solutions, and detach trained on its demos by `lerobot-train` an
 The whole module is the `maniskill` group: it runs where the set-up found a working Vulkan renderer (conftest.py)."""
 
 import json
+import subprocess
 import sys
 from pathlib import Path
 
@@ -43,11 +44,46 @@ def test_env_observations_have_the_simpler_dataset_layout(obs_format, key, shape
         assert state.shape == (1, 8)
         assert 0.0 <= state[0, 7] <= 1.0  # gripper opening
         assert vec.envs[0].task_description == "pick up the red cube and move it to the green goal"
+        assert vec.call("_max_episode_steps") == (3,)  # what lerobot-eval's rollout loops over
         for _ in range(3):
             observation, _, terminated, truncated, _ = vec.step(np.zeros((1, 7), dtype=np.float32))
         assert truncated[0] or terminated[0]
     finally:
         vec.close()
+
+
+PLANNER_ROUND_TRIP = """
+import numpy as np
+from mani_skill import PACKAGE_ASSET_DIR
+from lerobot_hyper_envs.maniskill.mplib_numpy2 import restore_removed_copy_into_slot
+restore_removed_copy_into_slot()
+import mplib
+urdf = f"{PACKAGE_ASSET_DIR}/robots/panda/panda_v2.urdf"
+planner = mplib.Planner(urdf=urdf, srdf=urdf.replace(".urdf", ".srdf"), move_group="panda_hand_tcp")
+rest = np.array([0.0, np.pi / 8, 0, -5 * np.pi / 8, 0, 3 * np.pi / 4, np.pi / 4, 0.04, 0.04])
+planner.pinocchio_model.compute_forward_kinematics(rest)
+pose = planner.pinocchio_model.get_link_pose(planner.link_name_2_idx["panda_hand_tcp"])
+status, solutions = planner.IK(pose, rest + 0.1)
+print(pose.tolist(), status)
+"""
+
+
+def test_motion_planner_builds_and_solves_ik_under_numpy_2():
+    """mplib 0.1.1 segfaulted building its Planner under NumPy 2 (mplib_numpy2.py). A subprocess, so that a crash
+    fails this test instead of killing pytest."""
+    result = subprocess.run([sys.executable, "-c", PLANNER_ROUND_TRIP], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, f"rc={result.returncode}\n{result.stdout[-2000:]}\n{result.stderr[-3000:]}"
+    pose, status = result.stdout.strip().splitlines()[-1].rsplit("] ", 1)
+    position = np.array(json.loads(pose + "]"))[:3]
+    assert np.allclose(position, [0.615, 0.0, 0.170], atol=5e-3)  # the Panda's TCP at its rest pose, hand down
+    assert status == "Success"
+
+
+def test_numpy_2_fix_refuses_to_run_after_mplib_was_imported():
+    code = ("import mplib\nfrom lerobot_hyper_envs.maniskill.mplib_numpy2 import restore_removed_copy_into_slot\n"
+            "restore_removed_copy_into_slot()")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 1 and "mplib was imported before restore_removed_copy_into_slot()" in result.stderr
 
 
 def test_unknown_task_and_format_are_refused_with_the_valid_values():

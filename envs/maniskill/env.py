@@ -25,6 +25,21 @@ def make_maniskill_env(task: str, control_mode: str, height: int, width: int, ma
                     sensor_configs=dict(width=width, height=height), num_envs=1, **kwargs)
 
 
+def episode_step_limit(env: gym.Env) -> int:
+    """The step limit of an env from `make_maniskill_env`.
+
+    Not `env.spec.max_episode_steps`, which is None here: ManiSkill's own TimeLimitWrapper takes the place of
+    gymnasium's TimeLimit and keeps the limit (`max_episode_steps=` or the task's default) as `_max_episode_steps`.
+    """
+    layer = env
+    while layer is not None:
+        limit = getattr(layer, "_max_episode_steps", None)
+        if limit is not None:
+            return int(limit)
+        layer = getattr(layer, "env", None)
+    raise ValueError(f"{env} has no step limit; pass max_episode_steps to make_maniskill_env.")
+
+
 def first_camera_frame(observation: dict) -> np.ndarray:
     """The (H, W, 3) uint8 frame of the task's first camera (base_camera, or SIMPLER's 3rd_view_camera)."""
     return next(iter(observation["sensor_data"].values()))["rgb"][0].cpu().numpy()
@@ -39,7 +54,7 @@ class ManiSkillTaskEnv(gym.Env):
         self._env = make_maniskill_env(task, CONTROL_MODE, self.format.height, self.format.width, episode_length)
         self.task = task
         self.task_description = INSTRUCTIONS[task]
-        self._max_episode_steps = self._env.spec.max_episode_steps
+        self._max_episode_steps = episode_step_limit(self._env)  # LeRobot's rollout reads it
         self.render_mode = render_mode
         image = spaces.Box(0, 255, (self.format.height, self.format.width, 3), dtype=np.uint8)
         self.observation_space = spaces.Dict({

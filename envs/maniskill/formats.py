@@ -54,7 +54,9 @@ def end_effector_state(agent, fmt: ObservationFormat) -> np.ndarray:
 
     pose = agent.robot.pose.inv() * agent.tcp.pose
     position = pose.p[0].cpu().numpy()
-    w, x, y, z = pose.q[0].cpu().numpy()  # ManiSkill quaternions are (w, x, y, z)
+    # ManiSkill quaternions are (w, x, y, z). float64: transforms3d 0.4.2 converts with np.array(..., dtype=float64,
+    # copy=False), which NumPy 2 refuses ("Unable to avoid copy") for the float32 quaternions ManiSkill returns.
+    w, x, y, z = pose.q[0].cpu().numpy().astype(np.float64)
     if fmt.orientation == "euler":
         orientation = np.array([*quat2euler((w, x, y, z), "sxyz"), 0.0])
     else:

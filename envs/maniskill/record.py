@@ -31,6 +31,7 @@ from lerobot.utils.utils import init_logging
 
 from .env import FPS, first_camera_frame, make_maniskill_env
 from .formats import ACTION_DIM, ACTION_NAMES, STATE_DIM, end_effector_state, get_format
+from .mplib_numpy2 import restore_removed_copy_into_slot
 from .tasks import INSTRUCTIONS, SOLUTIONS, resolve_tasks
 
 SEED_STRIDE = 10_000
@@ -135,6 +136,9 @@ class TaskSummary:
 
 def record_task(dataset: LeRobotDataset, task: str, cfg: ManiSkillRecordConfig) -> TaskSummary:
     fmt = get_format(cfg.obs_format)
+    # mplib 0.1.1 (the solutions' planner) calls a C-API slot NumPy 2 removed and segfaults building its Planner;
+    # this refills the slot before mplib first converts an array (mplib_numpy2.py says how that was found).
+    restore_removed_copy_into_slot()
     solve = importlib.import_module(f"mani_skill.examples.motionplanning.panda.solutions.{SOLUTIONS[task]}").solve
     env = PlannerStepRecorder(make_maniskill_env(task, "pd_joint_pos", fmt.height, fmt.width, PLANNER_STEP_LIMIT),
                               cfg.obs_format)
