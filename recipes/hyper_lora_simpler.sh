@@ -9,9 +9,9 @@
 # Bridge scenes (PutCarrotOnPlateInScene-v1, PutSpoonOnTableClothInScene-v1, ...) where their ManiSkill assets are
 # present. ADAPTER=none stops after the base; ADAPTER=mt_lora trains the multi-task LoRA baseline instead.
 #
-# Tiny run (tests/test_recipes.py): SOURCE_TASKS=PickCube-v1 TARGET_TASKS=PushCube-v1 EPISODES=1 BASE_STEPS=2 \
-#   ADAPT_STEPS=2 BATCH_SIZE=4 EVAL_EPISODES=1 EPISODE_LENGTH=5 SMALL=1 DEVICE=cpu ADAPTER=none \
-#   bash recipes/hyper_lora_simpler.sh
+# Tiny run (tests/test_recipes_sim.py): SOURCE_TASKS=PickCube-v1 TARGET_TASKS=PushCube-v1 EPISODES=1 BASE_STEPS=2 \
+#   ADAPT_STEPS=2 BATCH_SIZE=4 EVAL_EPISODES=1 EPISODE_LENGTH=5 SMALL=1 TEXT_ENCODER=minilm DEVICE=cpu \
+#   ADAPTER=hyper_lora bash recipes/hyper_lora_simpler.sh
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 BIN="$ROOT/.venv/bin"

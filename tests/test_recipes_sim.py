@@ -1,5 +1,6 @@
 """The full-scale recipes of the LIBERO, Meta-World ML45 and SIMPLER-style runs, each run end to end at a tiny size."""
 
+import json
 import os
 import subprocess
 from pathlib import Path
@@ -56,8 +57,18 @@ def test_detach_metaworld_ml45_recipe(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.maniskill
-def test_hyper_lora_simpler_recipe_up_to_the_base(tmp_path):
-    """The hyper_lora step needs that policy type (issue 6, not on this branch): ADAPTER=none runs the rest."""
+def test_hyper_lora_simpler_recipe(tmp_path):
+    """The whole recipe at a tiny size: record demos, pretrain the base, lerobot-eval it, train Hyper-LoRA on the
+    target task and lerobot-eval that in ManiSkill."""
     printed = run_recipe("hyper_lora_simpler.sh", tmp_path, SOURCE_TASKS="PickCube-v1", TARGET_TASKS="PushCube-v1",
-                         EPISODES=1, BASE_STEPS=2, BATCH_SIZE=4, EVAL_EPISODES=1, EPISODE_LENGTH=5, ADAPTER="none")
-    assert "overall success rate:" in printed and "skipped (ADAPTER=none)" in printed
+                         EPISODES=1, BASE_STEPS=2, ADAPT_STEPS=2, BATCH_SIZE=4, EVAL_EPISODES=1, EPISODE_LENGTH=5,
+                         ADAPTER="hyper_lora", TEXT_ENCODER="minilm")
+    assert printed.count("overall success rate:") == 2  # the base, then Hyper-LoRA on it
+    for name in ("base", "hyper_lora"):
+        info = json.loads((tmp_path / "eval" / name / "eval_info.json").read_text())
+        assert [row["task_group"] for row in info["per_task"]] == ["PushCube-v1"]
+        assert info["overall"]["n_episodes"] == 1
+    checkpoint = tmp_path / "train" / "hyper_lora" / "checkpoints" / "last" / "pretrained_model"
+    config = json.loads((checkpoint / "config.json").read_text())
+    assert config["type"] == "hyper_lora" and config["text_encoder"] == "minilm"
+    assert (checkpoint / "model.safetensors").is_file()
