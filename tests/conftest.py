@@ -19,17 +19,26 @@ MANISKILL_RENDERER = Path(sys.prefix) / ".maniskill-renderer"
 
 
 def pytest_collection_modifyitems(config, items):
-    """Run the `maniskill` group where the set-up found a working renderer; elsewhere skip it, saying why."""
+    """Run the `maniskill` group where the set-up found a working renderer and the `libero` group where it installed
+    LIBERO; elsewhere skip them, saying why (`pytest -rs` lists every skip)."""
+    import importlib.util
+
     if MANISKILL_RENDERER.is_file():
         verdict = MANISKILL_RENDERER.read_text().strip()
     else:
         verdict = "not probed: the set-up ran with WITH_MANISKILL=0; run WITH_MANISKILL=1 bash scripts/setup_env.sh"
-    if verdict == "ok":
-        return
-    skip = pytest.mark.skip(reason=f"ManiSkill 3 cannot render on this machine ({verdict})")
+    skips = {}
+    if verdict != "ok":
+        skips["maniskill"] = pytest.mark.skip(reason=f"ManiSkill 3 cannot render on this machine ({verdict})")
+    if importlib.util.find_spec("libero") is None:
+        skips["libero"] = pytest.mark.skip(
+            reason="LIBERO is not installed: the set-up ran with WITH_LIBERO=0; run WITH_LIBERO=1 bash scripts/setup_env.sh"
+        )
     for item in items:
-        if "maniskill" in item.keywords:
-            item.add_marker(skip)
+        for group, skip in skips.items():
+            if group in item.keywords:
+                item.add_marker(skip)
+
 
 TINY_TASKS = ("reach the red goal", "push the puck to the goal")
 

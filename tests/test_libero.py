@@ -12,6 +12,7 @@ import pytest
 from conftest import LIBERO_DEMOS, LIBERO_DEMO_STEPS, SMALL_DETACH_OVERRIDES
 from conftest import run_cli as run
 
+pytestmark = pytest.mark.libero
 BIN = Path(sys.executable).parent
 NUM_DEMOS, STEPS = LIBERO_DEMOS, LIBERO_DEMO_STEPS
 SCHEMA = {

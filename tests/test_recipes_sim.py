@@ -18,6 +18,7 @@ def run_recipe(name: str, out: Path, **sizes) -> str:
 
 
 @pytest.mark.slow
+@pytest.mark.libero
 def test_detach_libero90_recipe(libero_replayed, tmp_path):
     root, _, _ = libero_replayed
     printed = run_recipe("detach_libero90.sh", tmp_path, DATASET_REPO_ID="local/libero_test", DATASET_ROOT=root,
@@ -28,6 +29,7 @@ def test_detach_libero90_recipe(libero_replayed, tmp_path):
     assert (tmp_path / "adapted" / "task0" / "pretrained_model" / "model.safetensors").is_file()
 
 
+@pytest.mark.libero
 def test_libero90_split_is_the_papers():
     from lerobot_hyper_envs.libero.splits import split_task_ids
 
@@ -36,6 +38,7 @@ def test_libero90_split_is_the_papers():
     assert len(split_task_ids("train")) == 80 and not set(held_out) & set(split_task_ids("train"))
 
 
+@pytest.mark.libero
 def test_libero90_split_refuses_a_dataset_not_in_task_order(libero_replayed):
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
