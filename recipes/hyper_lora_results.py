@@ -5,6 +5,7 @@ method's trainable parameters counted on its first trained checkpoint (<OUT>/tra
     python recipes/hyper_lora_results.py <OUT>/eval pretrained mt_lora hyper_lora_mlp hyper_lora_tf hyper_lora_tf_dropout
 """
 
+import contextlib
 import json
 import statistics
 import sys
@@ -26,7 +27,8 @@ def trainable_parameters(train_dir: Path, method: str) -> str:
     from lerobot_hyper.frozen_base import count_parameters
 
     config = PreTrainedConfig.from_pretrained(checkpoints[0], cli_overrides=["--device=cpu"])
-    policy = get_policy_class(config.type).from_pretrained(checkpoints[0], config=config)
+    with contextlib.redirect_stdout(sys.stderr):  # LeRobot's loader prints a line; stdout is the table
+        policy = get_policy_class(config.type).from_pretrained(checkpoints[0], config=config)
     return f"{count_parameters(policy):,}"
 
 
