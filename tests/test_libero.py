@@ -127,18 +127,44 @@ def test_convert_maps_camera_keys_with_lerobots_rename_map(libero_replayed, tmp_
     assert converted[0]["task"] == libero_replayed[1]
 
 
-@pytest.mark.slow
-def test_detach_trains_on_replayed_demos_and_runs_in_lerobot_eval_libero(libero_replayed, tmp_path):
-    root, instruction, _ = libero_replayed
-    policy = [f"--policy.{k}={v}" for k, v in SMALL_DETACH_OVERRIDES.items()] + ["--policy.push_to_hub=false"]
-    run(BIN / "lerobot-train", "--policy.type=detach", *policy, "--dataset.repo_id=local/libero_test",
-        f"--dataset.root={root}", "--batch_size=4", "--steps=2", "--save_freq=2", "--log_freq=1", "--num_workers=0",
-        "--wandb.enable=false", f"--output_dir={tmp_path / 'train'}")
-    checkpoint = tmp_path / "train" / "checkpoints" / "last" / "pretrained_model"
+def lerobot_eval_libero(checkpoint: Path, out: Path) -> dict:
+    """`lerobot-eval --env.type=libero --env.task=libero_90 --env.task_ids=[0]`, one 8-step episode."""
     run(BIN / "lerobot-eval", f"--policy.path={checkpoint}", "--env.type=libero", "--env.task=libero_90",
         "--env.task_ids=[0]", "--env.episode_length=8", "--eval.n_episodes=1", "--eval.batch_size=1",
-        "--policy.device=cpu", f"--output_dir={tmp_path / 'eval'}")
-    info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
+        "--policy.device=cpu", f"--output_dir={out}")
+    info = json.loads((out / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 1
     assert 0.0 <= info["overall"]["pc_success"] <= 100.0
     assert [(row["task_group"], row["task_id"]) for row in info["per_task"]] == [("libero_90", 0)]
+    return info
+
+
+def lerobot_train(root: Path, out: Path, *policy_args: str) -> Path:
+    run(BIN / "lerobot-train", *policy_args, "--policy.push_to_hub=false", "--dataset.repo_id=local/libero_test",
+        f"--dataset.root={root}", "--batch_size=4", "--steps=2", "--save_freq=2", "--log_freq=1", "--num_workers=0",
+        "--wandb.enable=false", f"--output_dir={out}")
+    return out / "checkpoints" / "last" / "pretrained_model"
+
+
+@pytest.fixture(scope="module")
+def libero_detach(libero_replayed, tmp_path_factory) -> Path:
+    """detach trained 2 steps by `lerobot-train` on the replayed (video) LIBERO dataset."""
+    policy = [f"--policy.{k}={v}" for k, v in SMALL_DETACH_OVERRIDES.items()]
+    return lerobot_train(libero_replayed[0], tmp_path_factory.mktemp("libero_detach"), "--policy.type=detach", *policy)
+
+
+@pytest.mark.slow
+def test_detach_trains_on_replayed_demos_and_runs_in_lerobot_eval_libero(libero_detach, tmp_path):
+    lerobot_eval_libero(libero_detach, tmp_path / "eval")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("adapter", ["hyper_lora", "mt_lora"])
+def test_adapters_on_the_libero_detach_train_and_run_in_lerobot_eval_libero(adapter, libero_replayed, libero_detach,
+                                                                              tmp_path):
+    args = [f"--policy.type={adapter}", f"--policy.base_policy_path={libero_detach}", "--policy.device=cpu"]
+    if adapter == "hyper_lora":
+        args.append("--policy.text_encoder=minilm")
+    checkpoint = lerobot_train(libero_replayed[0], tmp_path / "train", *args)
+    assert json.loads((checkpoint / "config.json").read_text())["base_config"]["type"] == "detach"
+    lerobot_eval_libero(checkpoint, tmp_path / "eval")
