@@ -28,6 +28,7 @@ def scripted_actions(steps: int, phase: float) -> np.ndarray:
 
 def write_libero_demo_file(path, task_id: int = 0, num_demos: int = 2, steps: int = 12) -> str:
     """Write `num_demos` demos of task `task_id` of LIBERO-90 to `path`; returns the task's instruction."""
+    import lerobot_policy_hyper  # noqa: F401  points LIBERO at the set-up's config and assets, as the CLIs do
     from lerobot.envs.libero import get_task_init_states
     from libero.libero import benchmark, get_libero_path
     from libero.libero.envs import OffScreenRenderEnv
