@@ -109,6 +109,14 @@ SMALL_DETACH_OVERRIDES = {
 }
 
 
+# A gen_hyprl small enough for 2 CPU cores, with all three stages and the behaviour embedding present.
+SMALL_GEN_HYPRL_OVERRIDES = dict(
+    autoencoder_latent_dim=32, embedding_dim=8, embedding_hidden_dim=32, embedding_final_hidden_dim=16,
+    embedding_trajectory_steps=5, noise_dim=8, generator_hidden_dims=[32, 16], discriminator_hidden_dims=[32, 16],
+    num_latent_samples=4, hypformer_dim=16, hypformer_num_heads=4, hypformer_feedforward_dim=32,
+)
+
+
 def run_cli(*args) -> str:
     """Run a CLI (a path in the venv's bin and its flags); fail the test with its output if it fails."""
     import subprocess

@@ -10,7 +10,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetad
 from lerobot.policies.factory import make_policy, make_pre_post_processors
 from safetensors.torch import save_file
 
-from conftest import TINY_TASKS
+from conftest import SMALL_GEN_HYPRL_OVERRIDES, TINY_TASKS
 from lerobot_hyper.target_mlp import MLPShape, check_weights_match, kaiming_rows
 from lerobot_policy_hyper.gen_hyprl import GenHypRLConfig
 from lerobot_policy_hyper.gen_hyprl.zoo import (
@@ -30,11 +30,7 @@ ZOO_DIMS = (52, 16, 16, 4)  # 4 x 4 x 3 image + 4-d state -> 16 -> 16 -> 4 actio
 ZOO_STEPS = (40, 80, 120)
 EVAL_STEPS = 20  # Meta-World steps recorded and evaluated in the CLI test
 # Sizes small enough for CPU tests; the defaults are the paper's.
-SMALL = dict(
-    autoencoder_latent_dim=32, embedding_dim=8, embedding_hidden_dim=32, embedding_final_hidden_dim=16,
-    embedding_trajectory_steps=5, noise_dim=8, generator_hidden_dims=[32, 16], discriminator_hidden_dims=[32, 16],
-    num_latent_samples=4, hypformer_dim=16, hypformer_num_heads=4, hypformer_feedforward_dim=32,
-)
+SMALL = SMALL_GEN_HYPRL_OVERRIDES
 
 
 def run_cli(main, *argv: str) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import LIBERO_DEMOS, LIBERO_DEMO_STEPS, SMALL_DETACH_OVERRIDES
+from conftest import LIBERO_DEMOS, LIBERO_DEMO_STEPS, SMALL_DETACH_OVERRIDES, SMALL_GEN_HYPRL_OVERRIDES
 from conftest import run_cli as run
 
 pytestmark = pytest.mark.libero
@@ -168,3 +168,23 @@ def test_adapters_on_the_libero_detach_train_and_run_in_lerobot_eval_libero(adap
     checkpoint = lerobot_train(libero_replayed[0], tmp_path / "train", *args)
     assert json.loads((checkpoint / "config.json").read_text())["base_config"]["type"] == "detach"
     lerobot_eval_libero(checkpoint, tmp_path / "eval")
+
+
+@pytest.mark.slow
+def test_gen_hyprl_zoo_stages_and_lerobot_eval_libero(libero_replayed, tmp_path):
+    """A behaviour-cloning zoo from the replayed demos (agent-view camera + 8-d state), the four lerobot-train stages,
+    then the decoded policy in `lerobot-eval --env.type=libero`."""
+    root, instruction, _ = libero_replayed
+    zoo = tmp_path / "zoo"
+    run(BIN / "lerobot-hyper-zoo", "--source=bc", "--dataset.repo_id=local/libero_test", f"--dataset.root={root}",
+        f"--output_dir={zoo}", "--steps=20", "--save_from_step=10", "--save_every=5", "--seeds_per_task=2",
+        "--hidden_dim=16", "--image_size=4", "--image_key=observation.images.image")
+    manifest = json.loads((zoo / "manifest.json").read_text())
+    assert {entry["instruction"] for entry in manifest["entries"]} == {instruction}
+    sizes = [f"--policy.{k}={json.dumps(v) if isinstance(v, list) else v}" for k, v in SMALL_GEN_HYPRL_OVERRIDES.items()]
+    previous = None
+    for stage in ("autoencoder", "embedding", "hyplatent", "hypformer"):
+        start = ["--policy.type=gen_hyprl", f"--policy.zoo_path={zoo}", "--policy.device=cpu", *sizes] \
+            if previous is None else [f"--policy.path={previous}"]
+        previous = lerobot_train(root, tmp_path / stage, *start, f"--policy.stage={stage}")
+    lerobot_eval_libero(previous, tmp_path / "eval")
