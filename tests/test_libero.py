@@ -150,7 +150,8 @@ def lerobot_train(root: Path, out: Path, *policy_args: str) -> Path:
 def libero_detach(libero_replayed, tmp_path_factory) -> Path:
     """detach trained 2 steps by `lerobot-train` on the replayed (video) LIBERO dataset."""
     policy = [f"--policy.{k}={v}" for k, v in SMALL_DETACH_OVERRIDES.items()]
-    return lerobot_train(libero_replayed[0], tmp_path_factory.mktemp("libero_detach"), "--policy.type=detach", *policy)
+    out = tmp_path_factory.mktemp("libero_detach") / "train"
+    return lerobot_train(libero_replayed[0], out, "--policy.type=detach", *policy)
 
 
 @pytest.mark.slow
