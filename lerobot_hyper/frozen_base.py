@@ -28,6 +28,7 @@ from lerobot.utils.constants import POLICY_PREPROCESSOR_DEFAULT_NAME
 
 from .lora_targets import default_lora_targets
 from .optim_presets import AdamWCosinePresets
+from .policy_config import check_policy_config
 
 CHECKPOINT_HINT = (
     "expected a LeRobot policy checkpoint directory (e.g. outputs/train/<run>/checkpoints/last/pretrained_model, "
@@ -215,11 +216,7 @@ class FrozenBasePolicy(PreTrainedPolicy):
     model_card_tags: tuple[str, ...] = ()
 
     def __init__(self, config: FrozenBaseConfig, dataset_stats=None, dataset_meta=None, **kwargs):
-        if not isinstance(config, self.config_class):
-            raise TypeError(
-                f"{type(self).__name__} needs a {self.config_class.__name__}, got {type(config).__name__} (type "
-                f"'{getattr(config, 'type', '?')}'): --policy.path must point at a {self.name} checkpoint."
-            )
+        check_policy_config(type(self), config)
         super().__init__(config)
         config.validate_features()
         self.config = config

@@ -19,6 +19,7 @@ from lerobot.utils.constants import ACTION
 
 from lerobot_hyper.instruction_cache import GeneratedCache, TextFeatureCache, unique_instructions
 from lerobot_hyper.observation_encoder import ObservationEncoder
+from lerobot_hyper.policy_config import check_policy_config
 from lerobot_hyper.target_mlp import GeneratedWeights, MLPShape, run_target_mlp
 from lerobot_hyper.text_encoders import FrozenTextEncoder
 
@@ -34,11 +35,7 @@ class DetachPolicy(PreTrainedPolicy):
     name = "detach"
 
     def __init__(self, config: DetachConfig, dataset_stats=None, dataset_meta=None, **kwargs):
-        if not isinstance(config, DetachConfig):
-            raise TypeError(
-                f"DetachPolicy needs a DetachConfig, got {type(config).__name__} (type "
-                f"'{getattr(config, 'type', '?')}'): --policy.path must point at a detach checkpoint."
-            )
+        check_policy_config(type(self), config)
         super().__init__(config)
         config.validate_features()
         self.config = config

@@ -38,6 +38,7 @@ from lerobot.configs.types import FeatureType
 from lerobot.policies.pretrained import PreTrainedPolicy
 
 from lerobot_hyper.instruction_cache import GeneratedCache, unique_instructions
+from lerobot_hyper.policy_config import check_policy_config
 from lerobot_hyper.target_mlp import GeneratedWeights
 
 from .behaviour_embedding import BehaviourEmbedding
@@ -61,11 +62,7 @@ class GenHypRLPolicy(PreTrainedPolicy):
     name = "gen_hyprl"
 
     def __init__(self, config: GenHypRLConfig, dataset_stats=None, dataset_meta=None, **kwargs):
-        if not isinstance(config, GenHypRLConfig):
-            raise TypeError(
-                f"GenHypRLPolicy needs a GenHypRLConfig, got {type(config).__name__}: --policy.path must point at a "
-                "gen_hyprl checkpoint."
-            )
+        check_policy_config(type(self), config)
         super().__init__(config)
         config.validate_features()
         self.config = config
