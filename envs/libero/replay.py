@@ -27,6 +27,7 @@ from lerobot.datasets.video_utils import VideoEncodingManager
 from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME
 from lerobot.utils.utils import init_logging
 
+from ..recording_summary import print_recording_summary
 from .schema import FPS, ROBOT_TYPE, libero_features, observation_to_frame
 
 # A no-op as OpenVLA's regeneration defines it: no arm motion and the gripper command unchanged.
@@ -156,16 +157,6 @@ def replay_file(dataset: LeRobotDataset, path: Path, cfg: LiberoReplayConfig) ->
     return summary
 
 
-def print_summary(summaries: list[ReplaySummary], cfg: LiberoReplayConfig) -> None:
-    print(f"\nLIBERO demo replay, repo_id={cfg.repo_id}")
-    print(f"{'file':<60}  recorded  failed  frames  max_state_drift")
-    for s in summaries:
-        print(f"{s.file:<60}  {s.recorded:>8}  {s.failed:>6}  {s.frames:>6}  {s.max_drift:.2e}")
-    kept = "kept" if cfg.keep_failed else "dropped"
-    print(f"demos whose replay never succeeded were {kept} (--keep_failed={str(cfg.keep_failed).lower()})")
-    print(f"output: {cfg.root}")
-
-
 @parser.wrap()
 def replay(cfg: LiberoReplayConfig) -> list[ReplaySummary]:
     if cfg.root.exists():
@@ -175,7 +166,9 @@ def replay(cfg: LiberoReplayConfig) -> list[ReplaySummary]:
                                     root=cfg.root, robot_type=ROBOT_TYPE, use_videos=cfg.video)
     with VideoEncodingManager(dataset):
         summaries = [replay_file(dataset, path, cfg) for path in cfg.files]
-    print_summary(summaries, cfg)
+    print_recording_summary(f"LIBERO demo replay, repo_id={cfg.repo_id}", "file",
+                            [(s.file, s.recorded, s.failed, s.frames, f"{s.max_drift:.2e}") for s in summaries],
+                            cfg.root, cfg.keep_failed, "demos whose replay never succeeded", "max_state_drift")
     if not any(s.recorded for s in summaries):
         shutil.rmtree(cfg.root)
         raise RuntimeError(

@@ -29,6 +29,7 @@ from lerobot.datasets.video_utils import VideoEncodingManager
 from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME, OBS_STATE
 from lerobot.utils.utils import init_logging
 
+from ..recording_summary import print_recording_summary
 from .env import FPS, first_camera_frame, make_maniskill_env
 from .formats import ACTION_DIM, ACTION_NAMES, STATE_DIM, end_effector_state, get_format
 from .mplib_numpy2 import restore_removed_copy_into_slot
@@ -167,11 +168,8 @@ def record(cfg: ManiSkillRecordConfig) -> list[TaskSummary]:
                                     robot_type="panda", use_videos=cfg.video)
     with VideoEncodingManager(dataset):
         summaries = [record_task(dataset, task, cfg) for task in resolve_tasks(cfg.env.task)]
-    print(f"\nManiSkill motion-planning demos ({cfg.obs_format} layout), repo_id={cfg.repo_id}")
-    print(f"{'task':<16}  recorded  failed  frames")
-    for s in summaries:
-        print(f"{s.task:<16}  {s.recorded:>8}  {s.failed:>6}  {s.frames:>6}")
-    print(f"output: {cfg.root}")
+    print_recording_summary(f"ManiSkill motion-planning demos ({cfg.obs_format} layout), repo_id={cfg.repo_id}", "task",
+                            [(s.task, s.recorded, s.failed, s.frames) for s in summaries], cfg.root, cfg.keep_failed)
     if not any(s.recorded for s in summaries):
         shutil.rmtree(cfg.root)
         raise RuntimeError("The motion planner solved no episode, so no dataset was written; pass "

@@ -32,6 +32,7 @@ from tqdm import tqdm
 
 from lerobot_hyper.images import resize_uint8_hwc
 from lerobot_hyper_envs.metaworld.splits import MT50, resolve_tasks
+from lerobot_hyper_envs.recording_summary import print_recording_summary
 
 FPS = MetaworldEnvConfig().fps  # what `--env.type=metaworld` declares (80)
 ROBOT_TYPE = "sawyer"
@@ -183,19 +184,6 @@ def record_task(
     return summary
 
 
-def print_summary(summaries: list[TaskSummary], cfg: MetaworldRecordConfig) -> None:
-    width = max(len("total"), *(len(s.task) for s in summaries))
-    rows = [(s.task, s.recorded, s.failed, s.frames) for s in summaries]
-    rows.append(("total", *(sum(row[i] for row in rows) for i in (1, 2, 3))))
-    print(f"\nMeta-World expert demos, repo_id={cfg.repo_id}")
-    print(f"{'task':<{width}}  recorded  failed  frames")
-    for task, recorded, failed, frames in rows:
-        print(f"{task:<{width}}  {recorded:>8}  {failed:>6}  {frames:>6}")
-    kept = "kept" if cfg.keep_failed else "dropped"
-    print(f"failed episodes were {kept} (--keep_failed={str(cfg.keep_failed).lower()})")
-    print(f"output: {cfg.root}")
-
-
 @parser.wrap()
 def record(cfg: MetaworldRecordConfig) -> list[TaskSummary]:
     tasks = resolve_tasks(cfg.env.task)
@@ -216,7 +204,9 @@ def record(cfg: MetaworldRecordConfig) -> list[TaskSummary]:
     with VideoEncodingManager(dataset), progress:
         summaries = [record_task(dataset, task, cfg, progress) for task in tasks]
 
-    print_summary(summaries, cfg)
+    print_recording_summary(f"Meta-World expert demos, repo_id={cfg.repo_id}", "task",
+                            [(s.task, s.recorded, s.failed, s.frames) for s in summaries], cfg.root, cfg.keep_failed,
+                            with_total=True)
     if not any(summary.recorded for summary in summaries):
         shutil.rmtree(cfg.root)
         raise RuntimeError(
