@@ -13,6 +13,8 @@
 #   HIDDEN=128 (zoo MLP width, as Make-An-Agent's SAC actor) IMAGE=8
 #   STEPS=3000 per training stage, BATCH=64 [5000 / 3000 epochs, batch 128], LATENT=1024 [1024]
 #   POLICIES=10 sampled policies per task, one episode each [100]
+#   EVAL_ENV=metaworld (LeRobot's own env) or mw_multitask (same simulator and success, rendered at the demos'
+#   64 px, evaluations with worker processes: several times faster), for the zoo's measurements and lerobot-eval
 # Smoke test of the whole pipeline (one seen, one unseen task, tiny sizes): SMOKE=1 recipes/gen_hyprl_metaworld.sh
 set -euo pipefail
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" MUJOCO_GL="${MUJOCO_GL:-egl}"
@@ -30,6 +32,12 @@ ZOO_STEPS="${ZOO_STEPS:-4000}" ZOO_SAVE_FROM="${ZOO_SAVE_FROM:-2000}" ZOO_SAVE_E
 ZOO_SEEDS="${ZOO_SEEDS:-2}" ZOO_EVAL="${ZOO_EVAL:-1}" HIDDEN="${HIDDEN:-128}" IMAGE="${IMAGE:-8}"
 STEPS="${STEPS:-3000}" BATCH="${BATCH:-64}" LATENT="${LATENT:-1024}" POLICIES="${POLICIES:-10}"
 PCA_TASKS="${PCA_TASKS:-button-press-v3 dial-turn-v3 door-open-v3}"  # the paper's Fig. 4 tasks
+EVAL_ENV="${EVAL_ENV:-metaworld}"
+case "$EVAL_ENV" in
+  metaworld) ENV_ARGS=(--env.type=metaworld) EVAL_ARGS=() ;;
+  mw_multitask) ENV_ARGS=(--env.type=mw_multitask --env.observation_size=64) EVAL_ARGS=(--eval.use_async_envs=true) ;;
+  *) echo "EVAL_ENV=$EVAL_ENV: expected metaworld or mw_multitask" >&2; exit 2 ;;
+esac
 comma() { echo "$*" | tr ' ' ','; }
 
 # 1. Demos of the seen tasks (training data) and prompt demos of the unseen tasks (their behaviour embeddings).
@@ -39,7 +47,7 @@ lerobot-hyper-record --env.task="$(comma $UNSEEN)" --episodes_per_task="$PROMPTS
   --repo_id=local/mw_prompts --root="$OUT/prompts" --seed=1
 
 # 2. The zoo: behaviour cloning per seen task, checkpoints along training, each measured in Meta-World.
-lerobot-hyper-zoo --source=bc --dataset.repo_id=local/mw_seen --dataset.root="$OUT/demos" --env.type=metaworld \
+lerobot-hyper-zoo --source=bc --dataset.repo_id=local/mw_seen --dataset.root="$OUT/demos" "${ENV_ARGS[@]}" \
   --output_dir="$OUT/zoo" --hidden_dim="$HIDDEN" --image_size="$IMAGE" --steps="$ZOO_STEPS" \
   --save_from_step="$ZOO_SAVE_FROM" --save_every="$ZOO_SAVE_EVERY" --seeds_per_task="$ZOO_SEEDS" \
   --eval_episodes="$ZOO_EVAL"
@@ -66,7 +74,8 @@ for split in seen unseen; do
     for method in hypformer generator; do
       lerobot-eval --policy.path="$CHECKPOINT" --policy.num_sampled_policies="$POLICIES" "${PROMPT_ARGS[@]}" \
         --policy.use_hypformer="$([[ $method == hypformer ]] && echo true || echo false)" \
-        --env.type=metaworld --env.task="$task" --eval.n_episodes="$POLICIES" --eval.batch_size="$POLICIES" \
+        "${ENV_ARGS[@]}" "${EVAL_ARGS[@]}" --env.task="$task" --eval.n_episodes="$POLICIES" \
+        --eval.batch_size="$POLICIES" \
         --output_dir="$OUT/eval/$split/$method/$task"
     done
   done

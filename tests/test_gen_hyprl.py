@@ -252,6 +252,43 @@ def test_sac_checkpoints_are_zoo_mlps():
     env.close()
 
 
+@pytest.mark.parametrize("env_type", ["metaworld", "mw_multitask"])
+def test_zoo_policies_are_measured_in_either_metaworld_env(env_type, monkeypatch):
+    """The zoo builder's evaluator runs one sub-env per policy in the real simulator and reports each one's success
+    and return (episodes cut short: success semantics, not skill, are under test)."""
+    import lerobot_policy_hyper  # noqa: F401  registers --env.type=mw_multitask
+    from lerobot.envs import metaworld
+    from lerobot.envs.configs import MetaworldEnv
+
+    from lerobot_hyper_envs.metaworld.configuration import MetaworldMultitaskEnvConfig
+    from lerobot_policy_hyper.gen_hyprl.zoo.format import ZooArchitecture
+    from lerobot_policy_hyper.gen_hyprl.zoo.rollouts import ZooEvaluator
+
+    if env_type == "metaworld":
+        original_init = metaworld.MetaworldEnv.__init__
+
+        def short_episodes(self, *args, **kwargs):  # LeRobot's env takes its step limit from Meta-World only
+            original_init(self, *args, **kwargs)
+            self._max_episode_steps = 5
+
+        monkeypatch.setattr(metaworld.MetaworldEnv, "__init__", short_episodes)
+        env_cfg = MetaworldEnv(task="reach-v3")
+    else:
+        env_cfg = MetaworldMultitaskEnvConfig(task="reach-v3", observation_size=32, episode_length=5)
+    architecture = ZooArchitecture(dims=ZOO_DIMS, state_keys=("observation.state",), image_key="observation.image",
+                                   image_size=4)
+    evaluator = ZooEvaluator(env_cfg, ZooFeaturizer(architecture), episodes=1, seed=0)
+    try:
+        weights = kaiming_rows(MLPShape(ZOO_DIMS), count=2, generator=torch.Generator().manual_seed(0))
+        measured = evaluator.measure(metaworld.TASK_DESCRIPTIONS["reach-v3"], weights)
+    finally:
+        evaluator.close()
+    assert len(measured) == 2
+    for measurement in measured:
+        assert measurement.success in (0.0, 1.0) and measurement.mean_return is not None
+    assert measured[0].mean_return != measured[1].mean_return  # two policies, two different rollouts
+
+
 @pytest.mark.parametrize(
     ("field", "value", "message"),
     [("stage", "diffusion", "expected one of"), ("condition", "text", "expected one of"),

@@ -26,6 +26,7 @@ from .format import ZooArchitecture
 
 PolicyFn = Callable[[dict[str, Tensor]], Tensor]
 RETURN_ONLY_ENV_TYPES = ("cheetah_vel",)  # envs without a success signal
+METAWORLD_ENV_TYPES = ("metaworld", "mw_multitask")  # LeRobot's env and this package's faster one: same tasks
 _METAWORLD_TASK_OF_INSTRUCTION = {text: name for name, text in METAWORLD_TASK_DESCRIPTIONS.items()}
 
 
@@ -36,7 +37,7 @@ def task_name_for(instruction: str) -> str:
 
 def env_task_for(env_cfg: EnvConfig, instruction: str) -> str:
     """The `--env.task` value that runs the task described by `instruction`."""
-    if env_cfg.type == "metaworld":
+    if env_cfg.type in METAWORLD_ENV_TYPES:
         if instruction not in _METAWORLD_TASK_OF_INSTRUCTION:
             raise ValueError(f"Task {instruction!r} is not a Meta-World task description; cannot measure it there.")
         return _METAWORLD_TASK_OF_INSTRUCTION[instruction]
@@ -46,7 +47,9 @@ def env_task_for(env_cfg: EnvConfig, instruction: str) -> str:
         if not matches:
             raise ValueError(f"Target velocity {velocity} of {instruction!r} is not a Cheetah-Vel task velocity.")
         return str(matches[0])
-    raise ValueError(f"--env.type={env_cfg.type}: zoo policies can be measured on metaworld or cheetah_vel.")
+    raise ValueError(
+        f"--env.type={env_cfg.type}: zoo policies can be measured on {', '.join(METAWORLD_ENV_TYPES)} or cheetah_vel."
+    )
 
 
 def make_vector_env(env_cfg: EnvConfig, task: str, n_envs: int) -> gym.vector.VectorEnv:
