@@ -16,6 +16,8 @@
 #   EVAL_ENV=metaworld (LeRobot's own env) or mw_multitask (same simulator and success, rendered at the demos'
 #   64 px, evaluations with worker processes: several times faster), for the zoo's measurements and lerobot-eval
 # Smoke test of the whole pipeline (one seen, one unseen task, tiny sizes): SMOKE=1 recipes/gen_hyprl_metaworld.sh
+# Evaluate an earlier run again (e.g. with more sampled policies), skipping steps 1-3: EVAL_ONLY=1 OUT=<that run>
+#   POLICIES=20 EVAL_DIR=<OUT>/eval_20 (the same SEEN / UNSEEN / EVAL_ENV as the run)
 set -euo pipefail
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" MUJOCO_GL="${MUJOCO_GL:-egl}"
 
@@ -39,32 +41,35 @@ case "$EVAL_ENV" in
   *) echo "EVAL_ENV=$EVAL_ENV: expected metaworld or mw_multitask" >&2; exit 2 ;;
 esac
 comma() { echo "$*" | tr ' ' ','; }
+EVAL_DIR="${EVAL_DIR:-$OUT/eval}"
+CHECKPOINT="$OUT/train/hypformer/checkpoints/last/pretrained_model"
 
-# 1. Demos of the seen tasks (training data) and prompt demos of the unseen tasks (their behaviour embeddings).
-lerobot-hyper-record --env.task="$(comma $SEEN)" --episodes_per_task="$DEMOS" --image_size=64 --full_state=true \
-  --repo_id=local/mw_seen --root="$OUT/demos"
-lerobot-hyper-record --env.task="$(comma $UNSEEN)" --episodes_per_task="$PROMPTS" --image_size=64 --full_state=true \
-  --repo_id=local/mw_prompts --root="$OUT/prompts" --seed=1
+if [[ "${EVAL_ONLY:-0}" != 1 ]]; then
+  # 1. Demos of the seen tasks (training data) and prompt demos of the unseen tasks (their behaviour embeddings).
+  lerobot-hyper-record --env.task="$(comma $SEEN)" --episodes_per_task="$DEMOS" --image_size=64 --full_state=true \
+    --repo_id=local/mw_seen --root="$OUT/demos"
+  lerobot-hyper-record --env.task="$(comma $UNSEEN)" --episodes_per_task="$PROMPTS" --image_size=64 --full_state=true \
+    --repo_id=local/mw_prompts --root="$OUT/prompts" --seed=1
 
-# 2. The zoo: behaviour cloning per seen task, checkpoints along training, each measured in Meta-World.
-lerobot-hyper-zoo --source=bc --dataset.repo_id=local/mw_seen --dataset.root="$OUT/demos" "${ENV_ARGS[@]}" \
-  --output_dir="$OUT/zoo" --hidden_dim="$HIDDEN" --image_size="$IMAGE" --steps="$ZOO_STEPS" \
-  --save_from_step="$ZOO_SAVE_FROM" --save_every="$ZOO_SAVE_EVERY" --seeds_per_task="$ZOO_SEEDS" \
-  --eval_episodes="$ZOO_EVAL"
+  # 2. The zoo: behaviour cloning per seen task, checkpoints along training, each measured in Meta-World.
+  lerobot-hyper-zoo --source=bc --dataset.repo_id=local/mw_seen --dataset.root="$OUT/demos" "${ENV_ARGS[@]}" \
+    --output_dir="$OUT/zoo" --hidden_dim="$HIDDEN" --image_size="$IMAGE" --steps="$ZOO_STEPS" \
+    --save_from_step="$ZOO_SAVE_FROM" --save_every="$ZOO_SAVE_EVERY" --seeds_per_task="$ZOO_SEEDS" \
+    --eval_episodes="$ZOO_EVAL"
 
-# 3. Training, one lerobot-train run per stage, each from the previous stage's checkpoint.
-DATA=(--dataset.repo_id=local/mw_seen --dataset.root="$OUT/demos" --batch_size="$BATCH" --steps="$STEPS"
-      --save_freq="$STEPS" --log_freq=100 --num_workers=1)
-lerobot-train --policy.type=gen_hyprl --policy.stage=autoencoder --policy.zoo_path="$OUT/zoo" \
-  --policy.autoencoder_latent_dim="$LATENT" --policy.device=cpu --policy.push_to_hub=false "${DATA[@]}" \
-  --output_dir="$OUT/train/autoencoder"
-previous="$OUT/train/autoencoder"
-for stage in embedding hyplatent hypformer; do
-  lerobot-train --policy.path="$previous/checkpoints/last/pretrained_model" --policy.stage="$stage" "${DATA[@]}" \
-    --output_dir="$OUT/train/$stage"
-  previous="$OUT/train/$stage"
-done
-CHECKPOINT="$previous/checkpoints/last/pretrained_model"
+  # 3. Training, one lerobot-train run per stage, each from the previous stage's checkpoint.
+  DATA=(--dataset.repo_id=local/mw_seen --dataset.root="$OUT/demos" --batch_size="$BATCH" --steps="$STEPS"
+        --save_freq="$STEPS" --log_freq=100 --num_workers=1)
+  lerobot-train --policy.type=gen_hyprl --policy.stage=autoencoder --policy.zoo_path="$OUT/zoo" \
+    --policy.autoencoder_latent_dim="$LATENT" --policy.device=cpu --policy.push_to_hub=false "${DATA[@]}" \
+    --output_dir="$OUT/train/autoencoder"
+  previous="$OUT/train/autoencoder"
+  for stage in embedding hyplatent hypformer; do
+    lerobot-train --policy.path="$previous/checkpoints/last/pretrained_model" --policy.stage="$stage" "${DATA[@]}" \
+      --output_dir="$OUT/train/$stage"
+    previous="$OUT/train/$stage"
+  done
+fi
 
 # 4. Evaluation: episode e of a task runs sampled policy e mod POLICIES (one lerobot-eval per task bounds memory).
 PROMPT_ARGS=(--policy.prompt_dataset_repo_id=local/mw_prompts --policy.prompt_dataset_root="$OUT/prompts")
@@ -76,7 +81,7 @@ for split in seen unseen; do
         --policy.use_hypformer="$([[ $method == hypformer ]] && echo true || echo false)" \
         "${ENV_ARGS[@]}" "${EVAL_ARGS[@]}" --env.task="$task" --eval.n_episodes="$POLICIES" \
         --eval.batch_size="$POLICIES" \
-        --output_dir="$OUT/eval/$split/$method/$task"
+        --output_dir="$EVAL_DIR/$split/$method/$task"
     done
   done
 done
@@ -85,7 +90,7 @@ done
 for split in seen unseen; do
   echo "## Meta-World $split tasks"
   python "$(dirname "$0")/gen_hyprl_results.py" --metric=success --policies="$POLICIES" --zoo="$OUT/zoo" \
-    --runs "HypFormer=$OUT/eval/$split/hypformer" "w/o HypFormer=$OUT/eval/$split/generator"
+    --runs "HypFormer=$EVAL_DIR/$split/hypformer" "w/o HypFormer=$EVAL_DIR/$split/generator"
 done
 python "$(dirname "$0")/gen_hyprl_latent_pca.py" --policy_path="$CHECKPOINT" --zoo_path="$OUT/zoo" \
-  --tasks $PCA_TASKS --output="$OUT/latent_pca.png"
+  --tasks $PCA_TASKS --output="$EVAL_DIR/latent_pca.png"

@@ -1,8 +1,9 @@
 """Print the Gen-HypRL results table from `lerobot-eval` outputs and the zoo's own measurements.
 
 Each `--runs NAME=DIR` is one method (e.g. with / without HypFormer): DIR holds one sub-folder per lerobot-eval
-run, each with its `eval_info.json`. A task is keyed by its lerobot-eval task group (Meta-World task name) when a
-run evaluated several tasks, else by the run's folder name (one Cheetah-Vel velocity per run on LeRobot 0.4.4).
+run, each with its `eval_info.json`. A task is keyed by its lerobot-eval task group (Meta-World task name), by
+`task_<task_id>` where one group holds several tasks (Cheetah-Vel velocities), and by the run's folder name where a
+run evaluated one task.
 
 Evaluation episode e of a task ran sampled policy e mod K (`--policy.num_sampled_policies=K`), so each policy's
 score is its mean over its episodes. Reported per task: the mean over all K sampled policies, and the mean of the
@@ -14,6 +15,7 @@ best 5 and best 10 policies (the paper's top-5 / top-10: policies picked by thes
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +29,12 @@ def task_scores(run_dir: Path, metric: str) -> dict[str, list[float]]:
     scores: dict[str, list[float]] = {}
     for info_path in sorted(run_dir.glob("*/eval_info.json")):
         per_task = json.loads(info_path.read_text())["per_task"]
+        groups = [task["task_group"] for task in per_task]
         for task in per_task:
-            key = task["task_group"] if len(per_task) > 1 else info_path.parent.name
+            if len(per_task) == 1:
+                key = info_path.parent.name
+            else:
+                key = task["task_group"] if len(set(groups)) == len(groups) else f"task_{task['task_id']}"
             values = [float(v) * (100 if metric == "success" else 1) for v in task["metrics"][METRIC_KEYS[metric]]]
             scores.setdefault(key, []).extend(values)
     if not scores:
@@ -42,13 +48,18 @@ def policy_summary(episode_scores: list[float], num_policies: int) -> dict[str, 
     return {"mean": float(np.mean(per_policy)), **{f"top-{k}": float(np.mean(ranked[:k])) for k in TOP_K}}
 
 
-def zoo_summary(zoo_dir: Path, metric: str) -> dict[str, tuple[float, float]]:
+def natural_order(name: str) -> list:
+    """task_2 before task_15."""
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)]
+
+
+def zoo_summary(zoo_dir: Path, metric: str, only_tasks: list[str] | None = None) -> dict[str, tuple[float, float]]:
     """Per zoo task: (mean over its policies, best policy) of the measurements lerobot-hyper-zoo made."""
     field = "success" if metric == "success" else "mean_return"
     scale = 100 if metric == "success" else 1
     by_task: dict[str, list[float]] = {}
     for entry in json.loads((zoo_dir / "manifest.json").read_text())["entries"]:
-        if entry[field] is not None:
+        if entry[field] is not None and (only_tasks is None or entry["task"] in only_tasks):
             by_task.setdefault(entry["task"], []).append(entry[field] * scale)
     return {task: (float(np.mean(v)), float(np.max(v))) for task, v in by_task.items()}
 
@@ -59,11 +70,12 @@ def main():
     parser.add_argument("--policies", type=int, required=True, help="--policy.num_sampled_policies of the runs")
     parser.add_argument("--metric", choices=sorted(METRIC_KEYS), default="success")
     parser.add_argument("--zoo", type=Path, help="zoo folder, for the zoo's own policies")
+    parser.add_argument("--zoo_tasks", nargs="+", help="the zoo tasks the runs trained on (default: all)")
     args = parser.parse_args()
 
     methods = {name: task_scores(Path(path), args.metric) for name, path in (run.split("=", 1) for run in args.runs)}
-    tasks = sorted({task for scores in methods.values() for task in scores})
-    zoo = zoo_summary(args.zoo, args.metric) if args.zoo else {}
+    tasks = sorted({task for scores in methods.values() for task in scores}, key=natural_order)
+    zoo = zoo_summary(args.zoo, args.metric, args.zoo_tasks) if args.zoo else {}
     zoo_columns = bool(set(zoo) & set(tasks))  # zero-shot tasks (e.g. Cheetah-Vel test velocities) have no zoo
     columns = [f"{name} {stat}" for name in methods for stat in ("mean", *(f"top-{k}" for k in TOP_K))]
     if zoo_columns:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 from lerobot.envs.configs import EnvConfig
-from lerobot.envs.factory import make_env
+from lerobot.envs import factory
 
 from lerobot_hyper_envs.cheetah_vel import GYM_ID, CheetahVelEnvConfig
 from lerobot_hyper_envs.cheetah_vel.env import CTRL_COST_WEIGHT, EPISODE_LENGTH
@@ -80,30 +80,38 @@ def test_env_config_builds_lerobot_envs():
     cfg = CheetahVelEnvConfig(task="2")
     assert cfg.gym_id == GYM_ID and GYM_ID in gym.registry
     assert cfg.gym_kwargs["target_velocity"] == VELOCITIES[2]
-    with pytest.raises(ValueError, match="one env per run"):
+    with pytest.raises(ValueError, match="names 5 velocities"):
         CheetahVelEnvConfig(task="test").gym_kwargs
     with pytest.raises(ValueError, match="--env.task"):
         CheetahVelEnvConfig(task="train_11")
 
-    # LeRobot 0.4.4's factory: gym registry + gym_kwargs.
-    envs = make_env(CheetahVelEnvConfig(task="2", render_mode=None), n_envs=2)
-    vector_env = envs["cheetah_vel"][0]
-    assert vector_env.call("task_description") == (instruction_for_velocity(VELOCITIES[2]),) * 2
-    vector_env.close()
-
-    # LeRobot 0.6's hook: one vector env per velocity.
-    envs = CheetahVelEnvConfig(task="test", render_mode=None).create_envs(n_envs=1)
+    # LeRobot's make_env (routed to create_envs on 0.4/0.5, as 0.6 does): one vector env per velocity.
+    envs = factory.make_env(CheetahVelEnvConfig(task="test", render_mode=None), n_envs=2)  # looked up when called
     assert sorted(envs["cheetah_vel"]) == list(TEST_TASKS)
     for index, vector_env in envs["cheetah_vel"].items():
-        assert vector_env.call("target_velocity") == (VELOCITIES[index],)
+        assert vector_env.call("target_velocity") == (VELOCITIES[index],) * 2
+        assert vector_env.call("task_description") == (instruction_for_velocity(VELOCITIES[index]),) * 2
         vector_env.close()
     pre, post = cfg.get_env_processors()
     assert len(pre.steps) == len(post.steps) == 0
 
 
+def test_video_frames_have_the_configured_size_and_effects():
+    frames = {}
+    for effects in (False, True):
+        env = gym.make(GYM_ID, **CheetahVelEnvConfig(task="2", render_size=96, render_effects=effects).gym_kwargs)
+        env.reset(seed=0)
+        frames[effects] = env.render()
+        env.close()
+    assert frames[False].shape == frames[True].shape == (96, 96, 3)
+    # The floor's reflection of the cheetah (and the shadow) are only in the frame with effects.
+    assert np.abs(frames[True].astype(int) - frames[False].astype(int)).mean() > 1
+
+
 @pytest.mark.slow
 def test_lerobot_eval_reports_average_return(tmp_path):
-    """A SAC zoo on one training velocity -> a gen_hyprl generator -> `lerobot-eval` on an unseen test velocity."""
+    """A SAC zoo on one training velocity -> a gen_hyprl generator -> one `lerobot-eval` on two unseen test
+    velocities, reported per velocity and averaged."""
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
     from lerobot.policies.factory import make_policy, make_pre_post_processors
     from lerobot.scripts.lerobot_eval import main as eval_main
@@ -145,12 +153,13 @@ def test_lerobot_eval_reports_average_return(tmp_path):
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(sys, "argv", [
             "lerobot-eval", f"--policy.path={checkpoint}", "--policy.use_hypformer=false", "--env.type=cheetah_vel",
-            "--env.task=2", "--eval.n_episodes=1", "--eval.batch_size=1", f"--output_dir={out}",
+            "--env.task=2,7", "--eval.n_episodes=1", "--eval.batch_size=1", f"--output_dir={out}",
         ])
         eval_main()
     info = json.loads((out / "eval_info.json").read_text())
-    (task,) = info["per_task"]
-    assert task["task_group"] == "cheetah_vel" and len(task["metrics"]["sum_rewards"]) == 1
-    # Every step costs at least |v - target| + ctrl >= 0, so the return is negative and bounded by the episode length.
-    assert -50 * EPISODE_LENGTH < info["overall"]["avg_sum_reward"] < 0
-    assert info["overall"]["avg_sum_reward"] == pytest.approx(task["metrics"]["sum_rewards"][0])
+    assert [(t["task_group"], t["task_id"]) for t in info["per_task"]] == [("cheetah_vel", 2), ("cheetah_vel", 7)]
+    returns = [t["metrics"]["sum_rewards"][0] for t in info["per_task"]]
+    # Every step costs at least |v - target| + ctrl >= 0, so a return is negative and bounded by the episode length.
+    assert all(-50 * EPISODE_LENGTH < r < 0 for r in returns)
+    assert info["overall"]["avg_sum_reward"] == pytest.approx(np.mean(returns))
+    assert len(list((out / "videos").rglob("*.mp4"))) == 2

@@ -1,9 +1,9 @@
 """`--env.type=cheetah_vel`: the LeRobot env config of Cheetah-Vel.
 
 `--env.task` is a comma list of Prompt-DT task indices (0-39) and split names (`train`, `test`, `train_10`,
-`train_20`, `train_25`; see `tasks.py`). LeRobot 0.4.4 builds plugin envs from `gym_id` + `gym_kwargs` (one
-velocity per run); LeRobot >= 0.6 calls `create_envs`, which builds one vector env per velocity so a single
-`lerobot-eval` reports each velocity and their average.
+`train_20`, `train_25`; see `tasks.py`). `create_envs` builds one vector env per velocity, so a single
+`lerobot-eval --env.task=test` reports each velocity and their average (LeRobot >= 0.6 calls it; on 0.4/0.5
+`create_envs_routing` makes `make_env` call it).
 """
 
 from dataclasses import dataclass, field
@@ -14,7 +14,8 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.processor import PolicyProcessorPipeline
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-from .env import EPISODE_LENGTH, STATE_KEY
+from ..create_envs_routing import route_to_create_envs
+from .env import EPISODE_LENGTH, RENDER_SIZE, STATE_KEY
 from .tasks import VELOCITIES, resolve_task_indices
 
 GYM_NAMESPACE = "lerobot_hyper"
@@ -42,6 +43,9 @@ class CheetahVelEnvConfig(EnvConfig):
     fps: int = FPS
     episode_length: int = EPISODE_LENGTH
     render_mode: str = "rgb_array"
+    # lerobot-eval's videos: frame size, and MuJoCo's shadows / reflections / skybox (about 4x slower without a GPU).
+    render_size: int = RENDER_SIZE
+    render_effects: bool = False
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,)),
@@ -73,6 +77,8 @@ class CheetahVelEnvConfig(EnvConfig):
             "task": str(index),
             "episode_length": self.episode_length,
             "render_mode": self.render_mode,
+            "render_size": self.render_size,
+            "render_effects": self.render_effects,
         }
 
     @property
@@ -80,8 +86,8 @@ class CheetahVelEnvConfig(EnvConfig):
         indices = self.task_indices
         if len(indices) != 1:
             raise ValueError(
-                f"--env.task={self.task!r} names {len(indices)} velocities; LeRobot 0.4.4 evaluates one env per run. "
-                f"Run lerobot-eval once per task index ({', '.join(map(str, indices))})."
+                f"--env.task={self.task!r} names {len(indices)} velocities; gym_kwargs describes one. Build several "
+                f"with create_envs (what make_env calls) or pass one task index ({', '.join(map(str, indices))})."
             )
         return self.kwargs_for_task(indices[0])
 
@@ -99,3 +105,6 @@ class CheetahVelEnvConfig(EnvConfig):
     def get_env_processors(self):
         # Observations are already LeRobot-shaped (`agent_pos` -> `observation.state`): identity pipelines.
         return PolicyProcessorPipeline(steps=[]), PolicyProcessorPipeline(steps=[])
+
+
+route_to_create_envs(CheetahVelEnvConfig)

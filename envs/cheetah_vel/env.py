@@ -6,6 +6,8 @@ LeRobot maps to `observation.state`. Prompt-DT also appends the torso's centre o
 grows without bound over an episode and says nothing about the target, so it is left out here.
 """
 
+import mujoco
+import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 
@@ -14,6 +16,15 @@ from .tasks import instruction_for_velocity
 EPISODE_LENGTH = 200
 CTRL_COST_WEIGHT = 0.05  # 0.5 * 1e-1 in the Prompt-DT / MACAW reward
 STATE_KEY = "agent_pos"
+RENDER_SIZE = 240
+# Shadows, reflections and the skybox make a frame about 4x slower on software OpenGL (no GPU), and lerobot-eval
+# renders every step of up to 10 episodes per task.
+RENDER_EFFECTS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX)
+
+
+def cheetah_vel_reward(x_velocity, action, target_velocity):
+    """Reward for running at `target_velocity`; broadcasts over arrays so replay buffers can relabel targets."""
+    return -np.abs(x_velocity - target_velocity) - CTRL_COST_WEIGHT * np.sum(np.square(action), axis=-1)
 
 
 class CheetahVelEnv(HalfCheetahEnv):
@@ -23,8 +34,10 @@ class CheetahVelEnv(HalfCheetahEnv):
     and `_max_episode_steps` from the unwrapped sub-environments, sees them on the env itself.
     """
 
-    def __init__(self, target_velocity: float = 1.0, task: str = "", episode_length: int = EPISODE_LENGTH, **kwargs):
-        super().__init__(ctrl_cost_weight=CTRL_COST_WEIGHT, **kwargs)
+    def __init__(self, target_velocity: float = 1.0, task: str = "", episode_length: int = EPISODE_LENGTH,
+                 render_size: int = RENDER_SIZE, render_effects: bool = False, **kwargs):
+        super().__init__(ctrl_cost_weight=CTRL_COST_WEIGHT, width=render_size, height=render_size, **kwargs)
+        self._effects_to_disable = () if render_effects else RENDER_EFFECTS
         self.target_velocity = float(target_velocity)
         self.task = task
         self.task_description = instruction_for_velocity(self.target_velocity)
@@ -35,8 +48,16 @@ class CheetahVelEnv(HalfCheetahEnv):
 
     def _get_rew(self, x_velocity: float, action):
         ctrl_cost = self.control_cost(action)
-        forward_reward = -abs(x_velocity - self.target_velocity)
-        return forward_reward - ctrl_cost, {"reward_forward": forward_reward, "reward_ctrl": -ctrl_cost}
+        reward = float(cheetah_vel_reward(x_velocity, action, self.target_velocity))
+        return reward, {"reward_forward": reward + ctrl_cost, "reward_ctrl": -ctrl_cost}
+
+    def render(self):
+        if self._effects_to_disable and self.render_mode in ("rgb_array", "depth_array"):
+            scene = self.mujoco_renderer._get_viewer(self.render_mode).scn  # gymnasium makes the viewer lazily
+            for flag in self._effects_to_disable:
+                scene.flags[flag] = 0
+            self._effects_to_disable = ()
+        return super().render()
 
     def reset(self, *, seed=None, options=None):
         self._elapsed_steps = 0

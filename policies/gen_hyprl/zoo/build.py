@@ -8,12 +8,15 @@ each saved policy is measured in the simulator. Two sources:
   `--env.type=metaworld` measures each policy's success rate.
 * `--source=sac`: stable-baselines3 SAC for tasks without demos (`--env.type=cheetah_vel --env.task=train`);
   rollouts of each task's last policy are also recorded as a LeRobotDataset in `<output_dir>/rollouts`, the
-  `--dataset` of `lerobot-train --policy.type=gen_hyprl`.
+  `--dataset` of `lerobot-train --policy.type=gen_hyprl`. `--sac_warm_start_steps=N` first trains one SAC over
+  all the tasks' velocities and starts each task's SAC from it (`warm_start.py`), for machines where 550k steps
+  per task from scratch are out of reach.
 
 Examples:
     lerobot-hyper-zoo --source=bc --dataset.repo_id=local/mw --dataset.root=data/mw --env.type=metaworld \
         --output_dir=zoo/mw --steps=4000 --save_from_step=2000 --save_every=250 --seeds_per_task=2
-    lerobot-hyper-zoo --source=sac --env.type=cheetah_vel --env.task=train_10 --output_dir=zoo/cheetah_vel
+    lerobot-hyper-zoo --source=sac --env.type=cheetah_vel --env.task=train --output_dir=zoo/cheetah_vel \
+        --sac_warm_start_steps=80000 --steps=2000 --save_from_step=250 --save_every=250
 """
 
 import dataclasses
@@ -72,6 +75,10 @@ class ZooBuildConfig:
     sac_learning_starts: int = 10_000
     sac_batch_size: int = 256
     sac_learning_rate: float = 3e-4
+    # sac: steps of one SAC that reads the target velocity, trained on all the tasks' velocities with relabelled
+    # replay, from which every task's SAC run starts (0: each task from scratch, as the paper). Saved in
+    # <output_dir>/warm_start and reused by a rerun. See zoo/warm_start.py for why.
+    sac_warm_start_steps: int = 0
     # Episodes each saved policy is measured for (0: not measured).
     eval_episodes: int = 1
     # sac: episodes of each task's last policy recorded into <output_dir>/rollouts.
@@ -91,6 +98,10 @@ class ZooBuildConfig:
             raise ValueError("--source=bc needs the demos: --dataset.repo_id=... [--dataset.root=...].")
         if self.source == "sac" and not isinstance(self.env, CheetahVelEnvConfig):
             raise ValueError("--source=sac trains Cheetah-Vel tasks: pass --env.type=cheetah_vel --env.task=train.")
+        if self.sac_warm_start_steps < 0:
+            raise ValueError(f"--sac_warm_start_steps={self.sac_warm_start_steps}: expected >= 0 (0: no warm start).")
+        if self.sac_warm_start_steps and self.source != "sac":
+            raise ValueError("--sac_warm_start_steps is for --source=sac only.")
         if self.seeds_per_task < 1 or self.hidden_dim < 1 or self.num_hidden_layers < 1:
             raise ValueError("--seeds_per_task, --hidden_dim and --num_hidden_layers must be positive.")
         if self.push_to_hub and not self.repo_id:
@@ -167,6 +178,15 @@ def build_sac(cfg: ZooBuildConfig) -> ZooWriter:
     unmeasured = Measurement(None, None)
     sac_kwargs = {"learning_starts": cfg.sac_learning_starts, "batch_size": cfg.sac_batch_size,
                   "learning_rate": cfg.sac_learning_rate}
+    teacher = None
+    if cfg.sac_warm_start_steps:
+        from .reinforcement import require_stable_baselines3, sac_policy_kwargs
+        from .warm_start import train_teacher
+
+        teacher_env = gym.make(env_cfg.gym_id, **env_cfg.kwargs_for_task(env_cfg.task_indices[0]))
+        teacher = train_teacher(require_stable_baselines3(), teacher_env,
+                                [VELOCITIES[i] for i in env_cfg.task_indices], cfg.sac_warm_start_steps, cfg.seed,
+                                sac_policy_kwargs(architecture), sac_kwargs, cfg.output_dir / "warm_start")
     try:
         for index in env_cfg.task_indices:
             velocity = VELOCITIES[index]
@@ -182,7 +202,8 @@ def build_sac(cfg: ZooBuildConfig) -> ZooWriter:
                     saved.append(weights)
 
                 env = gym.make(env_cfg.gym_id, **env_cfg.kwargs_for_task(index))
-                train_sac(env, architecture, cfg.steps, cfg.checkpoint_steps, seed, save, sac_kwargs)
+                train_sac(env, architecture, cfg.steps, cfg.checkpoint_steps, seed, save, sac_kwargs,
+                          warm_start=(teacher, velocity) if teacher else None)
                 env.close()
                 if cfg.rollout_episodes:
                     record_rollouts(rollouts, env_cfg, featurizer, saved[-1], instruction, cfg.rollout_episodes,

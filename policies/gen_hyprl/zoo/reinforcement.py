@@ -34,14 +34,22 @@ def sac_actor_weights(model) -> GeneratedWeights:
     return [torch.cat([layer.weight, layer.bias[:, None]], dim=1).detach().clone().unsqueeze(0) for layer in linears]
 
 
-def train_sac(env: gym.Env, architecture: ZooArchitecture, steps: int, checkpoint_steps: set[int], seed: int,
-              on_checkpoint: CheckpointFn, sac_kwargs: dict) -> None:
-    """Train SAC on `env` (dict observation with one state key) and call `on_checkpoint` at the given steps."""
-    sb3 = require_stable_baselines3()
-    from stable_baselines3.common.callbacks import BaseCallback
-
+def sac_policy_kwargs(architecture: ZooArchitecture) -> dict:
+    """SAC networks whose actor is `architecture` (critics keep SAC's 256 x 256)."""
     if architecture.activation != "relu" or architecture.output_activation != "tanh" or architecture.image_key:
         raise ValueError("SAC zoo policies are state-only ReLU MLPs with a tanh output (SAC's squashed mean).")
+    return {"net_arch": {"pi": list(architecture.dims[1:-1]), "qf": [256, 256]}, "activation_fn": nn.ReLU}
+
+
+def train_sac(env: gym.Env, architecture: ZooArchitecture, steps: int, checkpoint_steps: set[int], seed: int,
+              on_checkpoint: CheckpointFn, sac_kwargs: dict, warm_start=None) -> None:
+    """Train SAC on `env` (dict observation with one state key) and call `on_checkpoint` at the given steps.
+
+    `warm_start`: (teacher SAC, this env's target velocity) from `warm_start.train_teacher`; the run then starts
+    from the teacher specialised to that velocity, with its relabelled replay buffer, and learns from step one.
+    """
+    sb3 = require_stable_baselines3()
+    from stable_baselines3.common.callbacks import BaseCallback
 
     class SaveCheckpoints(BaseCallback):
         def _on_step(self) -> bool:
@@ -49,9 +57,12 @@ def train_sac(env: gym.Env, architecture: ZooArchitecture, steps: int, checkpoin
                 on_checkpoint(self.num_timesteps, sac_actor_weights(self.model))
             return True
 
-    hidden = list(architecture.dims[1:-1])
-    model = sb3.SAC(
-        "MlpPolicy", FlattenObservation(env), seed=seed, device="cpu", verbose=0,
-        policy_kwargs={"net_arch": {"pi": hidden, "qf": [256, 256]}, "activation_fn": nn.ReLU}, **sac_kwargs,
-    )
+    if warm_start is not None:
+        sac_kwargs = {**sac_kwargs, "learning_starts": 0}  # the buffer is filled from the teacher's
+    model = sb3.SAC("MlpPolicy", FlattenObservation(env), seed=seed, device="cpu", verbose=0,
+                    policy_kwargs=sac_policy_kwargs(architecture), **sac_kwargs)
+    if warm_start is not None:
+        from .warm_start import specialise
+
+        specialise(*warm_start, student=model)
     model.learn(total_timesteps=steps, callback=SaveCheckpoints())
