@@ -11,8 +11,9 @@
 #   POLICIES=10  sampled policies per test velocity, one episode each  [100]
 #   STEPS=2000 (per training stage), BATCH=64  [authors: 5000 / 3000 epochs, batch 128]
 #   LATENT=256 [1024]
-# The velocity ablation reuses a zoo built on a larger split: ZOO=<that recipe's OUT>/zoo TRAIN_SPLIT=train_10 trains
-# on the zoo's policies and rollouts of those velocities only.
+#   ZOO=$OUT/zoo  the zoo folder: built there unless it holds one already. The velocity ablation reuses a zoo built
+#                 on a larger split: ZOO=<zoo> TRAIN_SPLIT=train_10 trains on that zoo's policies and rollouts of those
+#                 velocities only (recipes/gen_hyprl_cheetah_vel_ablation.sh).
 # Smoke test of the whole pipeline in a few minutes: SMOKE=1 recipes/gen_hyprl_cheetah_vel.sh
 set -euo pipefail
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" MUJOCO_GL="${MUJOCO_GL:-egl}"
@@ -30,8 +31,8 @@ POLICIES="${POLICIES:-10}" STEPS="${STEPS:-2000}" BATCH="${BATCH:-64}" LATENT="$
 TEST_TASKS="${TEST_TASKS:-2 7 15 23 26}"
 
 # 1. The zoo: SAC per training velocity, checkpoints along training, each measured; rollouts of the last ones.
-if [[ -z "${ZOO:-}" ]]; then
-  ZOO="$OUT/zoo"
+ZOO="${ZOO:-$OUT/zoo}"
+if [[ ! -f "$ZOO/manifest.json" ]]; then
   lerobot-hyper-zoo --source=sac --env.type=cheetah_vel --env.task="$TRAIN_SPLIT" --output_dir="$ZOO" \
     --sac_warm_start_steps="$SAC_WARM_START" --steps="$SAC_STEPS" --save_from_step="$SAVE_FROM" \
     --save_every="$SAVE_EVERY" --sac_learning_starts="$SAC_LEARNING_STARTS" --eval_episodes=1 --rollout_episodes=2
