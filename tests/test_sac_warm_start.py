@@ -64,6 +64,8 @@ def test_specialised_student_is_the_teacher_at_one_velocity(teacher):
     buffer = student.replay_buffer
     assert buffer.pos == 200 and buffer.observations.shape[-1] == 17
     np.testing.assert_array_equal(buffer.observations[:200], model.replay_buffer.observations[:200, :, :-1])
+    # Episode ends are time limits, not terminal states, in the student's buffer as in the teacher's.
+    assert buffer.dones[:200].sum() == buffer.timeouts[:200].sum() == 1
     np.testing.assert_allclose(
         buffer.rewards[:200, 0],
         cheetah_vel_reward(model.replay_buffer.x_velocities[:200, 0], buffer.actions[:200, 0], velocity), rtol=1e-6,

@@ -79,7 +79,7 @@ class VelocityRelabellingBuffer(ReplayBuffer):
         n = self.buffer_size if self.full else self.pos
         return {
             "observations": self.observations[:n, :, :-1], "next_observations": self.next_observations[:n, :, :-1],
-            "actions": self.actions[:n], "dones": self.dones[:n],
+            "actions": self.actions[:n], "dones": self.dones[:n], "timeouts": self.timeouts[:n],
             "rewards": cheetah_vel_reward(self.x_velocities[:n], self.actions[:n], velocity).astype(np.float32),
         }
 
