@@ -9,20 +9,14 @@ the nearest training velocity of that split (recipes/zoo_nearest_baseline.py).
 """
 
 import argparse
-import importlib.util
 from pathlib import Path
 
 import numpy as np
+from gen_hyprl_results import policy_summary, task_scores  # this folder is on sys.path when run as a script
+from zoo_nearest_baseline import nearest_zoo_returns
 
 from lerobot_hyper_envs.cheetah_vel.tasks import TEST_TASKS, resolve_task_indices
 from lerobot_policy_hyper.gen_hyprl.zoo.format import PolicyZoo
-
-
-def recipe_module(name: str):
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def main():
@@ -32,7 +26,11 @@ def main():
     parser.add_argument("--zoo", type=Path, required=True)
     parser.add_argument("--test", nargs="+", type=int, default=list(TEST_TASKS), help="the runs' test task indices")
     args = parser.parse_args()
-    results, nearest = recipe_module("gen_hyprl_results"), recipe_module("zoo_nearest_baseline")
+    for run in args.runs:
+        try:
+            resolve_task_indices(run.name)
+        except ValueError as err:
+            raise SystemExit(f"--runs {run}: the folder must be named after its training split. {err}") from err
     zoo = PolicyZoo(args.zoo)
 
     columns = ["HypFormer mean", "HypFormer top-5", "w/o HypFormer mean", "w/o HypFormer top-5", "nearest-zoo mean"]
@@ -41,10 +39,10 @@ def main():
     for run in args.runs:
         row = []
         for method in ("hypformer", "generator"):
-            scores = results.task_scores(run / "eval" / method, "return")
-            summaries = [results.policy_summary(v, args.policies) for v in scores.values()]
+            scores = task_scores(run / "eval" / method, "return")
+            summaries = [policy_summary(v, args.policies) for v in scores.values()]
             row += [np.mean([s["mean"] for s in summaries]), np.mean([s["top-5"] for s in summaries])]
-        baseline = nearest.nearest_zoo_returns(zoo, run.name, args.test)
+        baseline = nearest_zoo_returns(zoo, run.name, args.test)
         row.append(np.mean([np.mean(returns) for _, returns in baseline.values()]))
         name = f"{len(resolve_task_indices(run.name))} (`{run.name}`)"
         print(f"| {name} | " + " | ".join(f"{v:.2f}" for v in row) + " |")

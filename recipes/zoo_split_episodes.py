@@ -19,7 +19,7 @@ def split_episodes(rollouts_root: str, split: str) -> list[int]:
     found = {task for row in meta.episodes for task in row["tasks"]} & wanted
     if found != wanted:
         raise SystemExit(f"The zoo at {rollouts_root} has no rollouts of {sorted(wanted - found)}: build it on a "
-                         f"split that contains {split!r}.")
+                         f"split that contains {split!r} (or its build stopped early: build it again).")
     return episodes
 
 

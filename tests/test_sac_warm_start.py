@@ -24,7 +24,7 @@ SAC_KWARGS = {"learning_starts": 50, "batch_size": 32, "learning_rate": 3e-4}
 def teacher(tmp_path_factory):
     env = gym.make(GYM_ID, target_velocity=VELOCITIES[1], render_mode=None)
     cache = tmp_path_factory.mktemp("warm_start")
-    return train_teacher(sb3, env, TRAIN_VELOCITIES, 200, 0, sac_policy_kwargs(ARCHITECTURE), SAC_KWARGS, cache), cache
+    return train_teacher(env, TRAIN_VELOCITIES, 200, 0, sac_policy_kwargs(ARCHITECTURE), SAC_KWARGS, cache), cache
 
 
 def test_replay_is_relabelled_with_training_velocities(teacher):
@@ -79,10 +79,10 @@ def test_a_saved_teacher_is_reused_only_for_the_same_run(teacher):
     model, cache = teacher
     assert (cache / TEACHER_FILE).exists()
     env = gym.make(GYM_ID, target_velocity=VELOCITIES[1], render_mode=None)
-    reused = train_teacher(sb3, env, TRAIN_VELOCITIES, 200, 0, sac_policy_kwargs(ARCHITECTURE), SAC_KWARGS, cache)
+    reused = train_teacher(env, TRAIN_VELOCITIES, 200, 0, sac_policy_kwargs(ARCHITECTURE), SAC_KWARGS, cache)
     assert reused.num_timesteps == 200
     for a, b in zip(reused.actor.parameters(), model.actor.parameters(), strict=True):
         torch.testing.assert_close(a, b)
-    other = train_teacher(sb3, env, TRAIN_VELOCITIES[:1], 100, 0, sac_policy_kwargs(ARCHITECTURE), SAC_KWARGS,
+    other = train_teacher(env, TRAIN_VELOCITIES[:1], 100, 0, sac_policy_kwargs(ARCHITECTURE), SAC_KWARGS,
                           cache)
     assert other.num_timesteps == 100 and list(other.replay_buffer.velocities) == pytest.approx(TRAIN_VELOCITIES[:1])

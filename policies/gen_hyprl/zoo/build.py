@@ -39,7 +39,7 @@ from lerobot_hyper_envs.cheetah_vel.tasks import TASK_PARAMETER_PATTERN, VELOCIT
 from .behaviour_cloning import FeaturisedDemos, checkpoint_schedule, train_task
 from .featurizer import ZooFeaturizer
 from .format import ZooArchitecture, ZooWriter, push_zoo_to_hub
-from .reinforcement import train_sac
+from .reinforcement import require_stable_baselines3, sac_policy_kwargs, train_sac
 from .rollouts import Measurement, ZooEvaluator, record_rollouts, task_name_for
 
 SOURCES = ("bc", "sac")
@@ -180,13 +180,13 @@ def build_sac(cfg: ZooBuildConfig) -> ZooWriter:
                   "learning_rate": cfg.sac_learning_rate}
     teacher = None
     if cfg.sac_warm_start_steps:
-        from .reinforcement import require_stable_baselines3, sac_policy_kwargs
+        require_stable_baselines3()  # its install hint, before warm_start imports it
         from .warm_start import train_teacher
 
         teacher_env = gym.make(env_cfg.gym_id, **env_cfg.kwargs_for_task(env_cfg.task_indices[0]))
-        teacher = train_teacher(require_stable_baselines3(), teacher_env,
-                                [VELOCITIES[i] for i in env_cfg.task_indices], cfg.sac_warm_start_steps, cfg.seed,
-                                sac_policy_kwargs(architecture), sac_kwargs, cfg.output_dir / "warm_start")
+        teacher = train_teacher(teacher_env, [VELOCITIES[i] for i in env_cfg.task_indices], cfg.sac_warm_start_steps,
+                                cfg.seed, sac_policy_kwargs(architecture), sac_kwargs, cfg.output_dir / "warm_start")
+        teacher_env.close()  # the runs below use the teacher's networks and replay only
     try:
         for index in env_cfg.task_indices:
             velocity = VELOCITIES[index]

@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
+from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from torch import nn
 
@@ -84,20 +85,20 @@ class VelocityRelabellingBuffer(ReplayBuffer):
         }
 
 
-def train_teacher(sb3, env: gym.Env, velocities: list[float], steps: int, seed: int, policy_kwargs: dict,
-                  sac_kwargs: dict, cache_dir: Path):
+def train_teacher(env: gym.Env, velocities: list[float], steps: int, seed: int, policy_kwargs: dict,
+                  sac_kwargs: dict, cache_dir: Path) -> SAC:
     """SAC on all `velocities` at once (relabelled replay); reloaded from `cache_dir` if a run already saved it."""
     teacher_path, buffer_path = cache_dir / TEACHER_FILE, cache_dir / TEACHER_BUFFER_FILE
     wrapped = TargetVelocityInObservation(env, velocities, seed)
     if teacher_path.exists() and buffer_path.exists():
         logging.info(f"Reusing the SAC warm start in {cache_dir}")
-        model = sb3.SAC.load(teacher_path, env=wrapped, device="cpu")
+        model = SAC.load(teacher_path, env=wrapped, device="cpu")
         model.load_replay_buffer(buffer_path)
         saved_velocities = model.replay_buffer.velocities
         if model.num_timesteps == steps and np.array_equal(saved_velocities, np.asarray(velocities, np.float32)):
             return model
         logging.info(f"Saved warm start has {model.num_timesteps} steps on other velocities: training a new one")
-    model = sb3.SAC(
+    model = SAC(
         "MlpPolicy", wrapped, seed=seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs,
         replay_buffer_class=VelocityRelabellingBuffer, replay_buffer_kwargs={"velocities": list(velocities)},
         **sac_kwargs,
