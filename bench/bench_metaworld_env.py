@@ -90,14 +90,14 @@ def expert_policy_for(vec_env):
 
 def run_worker(variant: str, tasks: str, n_episodes: int, batch_size: int, videos: int, videos_dir: Path) -> dict:
     """One evaluation of one variant in this process; returns its timings and successes."""
+    from lerobot.envs import factory
     from lerobot.envs.configs import MetaworldEnv
-    from lerobot.envs.factory import make_env
     from lerobot.processor import PolicyProcessorPipeline
     from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
     from lerobot.scripts.lerobot_eval import eval_policy
     from lerobot.utils.random_utils import set_seed
 
-    import lerobot_policy_hyper  # noqa: F401  (registers mw_multitask and routes make_env on LeRobot 0.4)
+    import lerobot_policy_hyper  # noqa: F401  (registers mw_multitask)
     from lerobot_hyper_envs.metaworld.configuration import MetaworldMultitaskEnvConfig
 
     overrides = VARIANTS[variant]
@@ -108,7 +108,9 @@ def run_worker(variant: str, tasks: str, n_episodes: int, batch_size: int, video
     )
     set_seed(SEED)  # as lerobot-eval; LeRobot 0.4's env draws positions from NumPy's global RNG
     start = time.perf_counter()
-    envs = make_env(env_cfg, n_envs=batch_size)
+    # Looked up after the config is built: on LeRobot 0.4 building an mw_multitask config routes factory.make_env
+    # to it (lerobot_hyper_envs.make_env_routing); a name imported before would be LeRobot's unrouted function.
+    envs = factory.make_env(env_cfg, n_envs=batch_size)
     build_s = time.perf_counter() - start
     start = time.perf_counter()
     successes = {}

@@ -82,14 +82,21 @@ def bench_configuration(policies: dict, batch_size: int, count: int, args) -> di
     }
 
 
-def generation_gflop(policy: torch.nn.Module, count: int) -> float:
-    """GFLOP of generating `count` instructions' weights in one training step, forward and backward."""
+def generation_gflop_per_instruction(policy: torch.nn.Module, count: int) -> float:
+    """GFLOP of generating one instruction's weights in a training step of `count` instructions, forward and backward.
+
+    Each instruction is generated on its own, so the count is linear in the instructions; it is taken on two chunks
+    of `max_instructions_per_chunk` (the checkpointed path, its recomputation included) or on all `count` where they
+    fit one chunk. Under torch's FlopCounterMode the checkpointed chunks keep their activations (memory grows with
+    the instructions as without chunking), so counting all 90 at once does not fit in memory."""
+    chunk = policy.config.max_instructions_per_chunk
+    counted = count if chunk is None or count <= chunk else min(count, 2 * chunk)
     policy.train()
     with FlopCounterMode(display=False) as counter:
-        weights = policy.generate_weights(instructions(count))
+        weights = policy.generate_weights(instructions(counted))
         sum(w.sum() for w in weights).backward()
     policy.zero_grad(set_to_none=True)
-    return counter.get_total_flops() / 1e9
+    return counter.get_total_flops() / 1e9 / counted
 
 
 def growth(rows: dict, policy: str, small: tuple[int, int], large: tuple[int, int]) -> float | None:
@@ -134,7 +141,7 @@ def main() -> None:
               f"from {min(args.instructions)} to the most instructions at batch {sizes[-1]}")
     largest = max(rows.values(), key=lambda row: (row["instructions"], row["batch_size"]))
     count = largest["instructions"]
-    gflop = generation_gflop(policies["detach"], count) / count
+    gflop = generation_gflop_per_instruction(policies["detach"], count)
     seconds = largest["step_s"]["detach"]["min"] / count
     peak = matmul_gflops()
     efficiency = {"instructions": count, "batch_size": largest["batch_size"], "step_s_per_instruction": seconds,

@@ -6,6 +6,7 @@ summary here is computed from, so a table never depends on which aggregate a LeR
 """
 
 import json
+import re
 import statistics
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,3 +69,18 @@ def seed_results(method_dir: Path, split: str | None = None) -> dict[str, list[T
     seed_dirs = {path.parents[1] if split else path.parent: path for path in method_dir.glob(pattern)}
     order = sorted(seed_dirs, key=lambda d: int(d.name.removeprefix("seed")))
     return {seed_dir.name: read_eval_info(seed_dirs[seed_dir]) for seed_dir in order}
+
+
+def page_table_block(results: str) -> re.Pattern:
+    """A docs page's table of the results folder `results` (as the page's marker writes it): the lines between
+    `<!-- table: <results> -->` and `<!-- end table -->`, which the printers rewrite with --page."""
+    return re.compile(rf"(<!-- table: {re.escape(results)} -->)\n(.*?)\n?(<!-- end table -->)", re.S)
+
+
+def update_page_table(page: Path, results: Path, table: str) -> None:
+    """Replace the page's table of `results` with `table`."""
+    text = page.read_text()
+    block = page_table_block(results.as_posix())
+    if not block.search(text):
+        raise ValueError(f"--page={page} has no '<!-- table: {results.as_posix()} -->' ... '<!-- end table -->' block.")
+    page.write_text(block.sub(lambda match: f"{match.group(1)}\n{table}\n{match.group(3)}", text))

@@ -12,10 +12,9 @@ lines (tests/test_result_printers.py checks that every such block is what this p
 """
 
 import argparse
-import re
 from pathlib import Path
 
-from lerobot_hyper.eval_results import mean_and_std, overall_success_rate, seed_results
+from lerobot_hyper.eval_results import mean_and_std, overall_success_rate, seed_results, update_page_table
 
 METHOD_ORDER = ("detach_t3", "detach_t1", "win_only", "no_win", "hyperzero", "monolithic", "act",
                 "detach_adapted", "detach_zero_shot", "detach_scratch", "monolithic_adapted")
@@ -52,19 +51,6 @@ def results_table(results: Path, methods: list[str] | None = None) -> str:
     return "\n".join(lines)
 
 
-def table_block(results: str) -> re.Pattern:
-    """The table of the results folder `results` (as written in the marker) in a docs page."""
-    return re.compile(rf"(<!-- table: {re.escape(results)} -->)\n(.*?)\n?(<!-- end table -->)", re.S)
-
-
-def update_page(page: Path, results: Path, table: str) -> None:
-    text = page.read_text()
-    block = table_block(results.as_posix())
-    if not block.search(text):
-        raise ValueError(f"--page={page} has no '<!-- table: {results.as_posix()} -->' ... '<!-- end table -->' block.")
-    page.write_text(block.sub(lambda match: f"{match.group(1)}\n{table}\n{match.group(3)}", text))
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", type=Path)
@@ -74,7 +60,7 @@ def main() -> None:
     table = results_table(args.results, args.methods)
     print(table)
     if args.page is not None:
-        update_page(args.page, args.results, table)
+        update_page_table(args.page, args.results, table)
 
 
 if __name__ == "__main__":

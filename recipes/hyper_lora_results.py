@@ -1,6 +1,7 @@
 """The Hyper-LoRA tables, printed from the committed raw lerobot-eval results of the Hyper-LoRA recipes.
 
     python recipes/hyper_lora_results.py docs/results/hyper_lora_da [--plot_dir docs/results/hyper_lora_da]
+        [--page docs/results/hyper_lora_da.md]
 
 Reads what recipes/hyper_lora_domain_adaptation.sh and recipes/hyper_lora_simpler.sh write:
 `<results>/<base>/<method>/seed<k>/<split>/eval_info.json` (splits: train_tasks, heldout_tasks,
@@ -9,13 +10,20 @@ train_tasks_paraphrased), `<results>/<base>/<method>/seed<k>/trainable_parameter
 Per base it prints: per method the trainable parameters and the success rate on each split (mean +- std over
 seeds); each task's success rate per method (mean over seeds); the learning curve on the training tasks, from the
 pretrained base at step 0 to the trained adapter; with --plot_dir, the curve as <plot_dir>/<base>_learning_curve.png.
+With --page, the tables also replace those between the page's `<!-- table: <results> -->` and `<!-- end table -->`.
 """
 
 import argparse
 import json
 from pathlib import Path
 
-from lerobot_hyper.eval_results import mean_and_std, overall_success_rate, read_eval_info, seed_results
+from lerobot_hyper.eval_results import (
+    mean_and_std,
+    overall_success_rate,
+    read_eval_info,
+    seed_results,
+    update_page_table,
+)
 
 SPLITS = {
     "train_tasks": "target training tasks (%)",
@@ -161,8 +169,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", type=Path)
     parser.add_argument("--plot_dir", type=Path, help="write each base's learning curve there as a png")
+    parser.add_argument("--page", type=Path, help="a docs page whose tables of these results are replaced")
     args = parser.parse_args()
-    print(results_tables(args.results, args.plot_dir))
+    if args.plot_dir is not None:
+        print(results_tables(args.results, args.plot_dir))
+    tables = results_tables(args.results)  # without the plot lines, which name where this run wrote its plots
+    if args.plot_dir is None:
+        print(tables)
+    if args.page is not None:
+        update_page_table(args.page, args.results, tables)
 
 
 if __name__ == "__main__":

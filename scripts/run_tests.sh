@@ -2,8 +2,8 @@
 # The test suites as CI runs them: ruff first, then offline, offscreen rendering, every test (the end-to-end CLI
 # tests included).
 #
-#   bash scripts/run_tests.sh              both suites: LeRobot 0.4.4 (.venv, the package installed editable) and
-#                                          LeRobot 0.7.1 (.venv07, the package installed from its wheel, as a user)
+#   bash scripts/run_tests.sh              both suites, side by side: LeRobot 0.4.4 (.venv, the package installed
+#                                          editable) and LeRobot 0.7.1 (.venv07, installed from its wheel, as a user)
 #   bash scripts/run_tests.sh <pytest args>              those tests in .venv (LeRobot 0.4.4)
 #   LEROBOT=0.7 bash scripts/run_tests.sh <pytest args>  those tests in .venv07 (LeRobot 0.7.1)
 #
@@ -36,9 +36,19 @@ if [ $# -gt 0 ]; then
   exit $?
 fi
 lint .venv
+# The two suites run side by side, one torch thread each: on 2 cores most of their time is single-threaded
+# (subprocess start-up, simulator steps), so this nearly halves the wall time; two suites of 2-thread torch jobs would
+# instead slow each other down by far more than 2x (OpenMP threads waiting on each other).
+export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+log07="$(mktemp -t lerobot07-suite.XXXXXX.log)"
+echo "== LeRobot 0.7.1 suite (.venv07) started in the background (its log follows the 0.4.4 suite's)"
+run_07 "${SUITE07[@]}" > "$log07" 2>&1 &
+pid07=$!
 echo "== LeRobot 0.4.4 suite (.venv)"
 run_044 tests --ignore=tests/release/test_workflow.py; status_044=$?
+wait "$pid07"; status_07=$?
 echo "== LeRobot 0.7.1 suite (.venv07)"
-run_07 "${SUITE07[@]}"; status_07=$?
+cat "$log07"
+rm -f "$log07"
 echo "== LeRobot 0.4.4 suite: exit $status_044; LeRobot 0.7.1 suite: exit $status_07"
 [ "$status_044" = 0 ] && [ "$status_07" = 0 ]

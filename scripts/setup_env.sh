@@ -46,8 +46,21 @@ if [ "$WITH_APT" = 1 ]; then
   fi
 fi
 
+# .venv07's LeRobot layer (a multi-GB download) installs in the background beside .venv's; the package layer, which
+# builds a wheel from this checkout, runs after .venv's editable install of the same tree.
+BASE07_PID="" BASE07_LOG=""
+if [ "$WITH_LEROBOT07" = 1 ]; then
+  BASE07_LOG="$(mktemp -t setup07-base.XXXXXX.log)"
+  bash "$ROOT/scripts/setup_venv07.sh" --base-only > "$BASE07_LOG" 2>&1 &
+  BASE07_PID=$!
+fi
 setup_lerobot07() {
-  if [ "$WITH_LEROBOT07" = 1 ]; then bash "$ROOT/scripts/setup_venv07.sh"; fi
+  [ "$WITH_LEROBOT07" = 1 ] || return 0
+  local status=0
+  wait "$BASE07_PID" || status=$?
+  cat "$BASE07_LOG"; rm -f "$BASE07_LOG"
+  if [ "$status" != 0 ]; then echo "[setup07] the LeRobot 0.7 layer failed (above)" >&2; exit "$status"; fi
+  bash "$ROOT/scripts/setup_venv07.sh"
 }
 
 if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want_stamp" ] && [ -x "$VENV/bin/python" ]; then

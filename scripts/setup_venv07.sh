@@ -25,6 +25,10 @@ find_python312() {
   exit 1
 }
 
+# --base-only: only the LeRobot layer (what scripts/setup_env.sh runs beside .venv's install; the package layer builds
+# a wheel from this checkout, which must not run beside .venv's editable install of the same tree).
+BASE_ONLY=0; [ "${1:-}" = --base-only ] && BASE_ONLY=1
+
 PIP=("$VENV/bin/python" -m pip --disable-pip-version-check)
 base_stamp="$(sha256sum "$ROOT/scripts/setup_venv07.sh" | cut -c1-16)"
 if [ ! -f "$VENV/.base-stamp" ] || [ "$(cat "$VENV/.base-stamp")" != "$base_stamp" ]; then
@@ -36,6 +40,7 @@ if [ ! -f "$VENV/.base-stamp" ] || [ "$(cat "$VENV/.base-stamp")" != "$base_stam
   "${PIP[@]}" install -q "lerobot[dataset,training]==$LEROBOT_VERSION"
   echo "$base_stamp" > "$VENV/.base-stamp"
 fi
+[ "$BASE_ONLY" = 1 ] && exit 0
 
 # Everything that goes into the wheel, so an edited module is rebuilt and reinstalled.
 package_stamp="$(cd "$ROOT" && { cat pyproject.toml README.md LICENSE

@@ -14,6 +14,7 @@ import pytest
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+from lerobot_hyper.eval_results import page_table_block
 from lerobot_hyper_envs.cheetah_vel import VELOCITIES, instruction_for_velocity
 from lerobot_hyper_envs.cheetah_vel.tasks import SPLITS
 
@@ -184,14 +185,16 @@ def test_printers_render_the_committed_results(folder):
     assert "### " in print_tables(domain, folder)
 
 
-def test_readme_and_docs_pages_show_what_the_detach_printer_prints_from_the_committed_results(monkeypatch):
-    detach_results = recipe_module("detach_results")
+def test_readme_and_docs_pages_show_what_the_printers_print_from_the_committed_results(monkeypatch):
+    printers = {"hyper_lora_da": recipe_module("hyper_lora_results").results_tables}  # by results folder name
+    detach_table = recipe_module("detach_results").results_table
     monkeypatch.chdir(ROOT)  # the pages name their results folders relative to the repository
-    checked = 0
+    checked = set()
     for page in [ROOT / "README.md", *sorted((ROOT / "docs" / "results").glob("*.md"))]:
         text = page.read_text()
         for results in re.findall(r"<!-- table: (\S+) -->", text):
-            (shown,) = [m.group(2) for m in detach_results.table_block(results).finditer(text)]
-            assert shown == detach_results.results_table(Path(results)), f"{page.name}: rerun the printer with --page"
-            checked += 1
-    assert checked >= 4, "README.md and docs/results pages show the MT10 and few-shot tables"
+            (shown,) = [m.group(2) for m in page_table_block(results).finditer(text)]
+            printer = printers.get(Path(results).name, detach_table)
+            assert shown == printer(Path(results)), f"{page.name}: rerun the printer of {results} with --page"
+            checked.add(printer)
+    assert len(checked) == 2, "README.md and docs/results pages show the DeTaCH and the Hyper-LoRA tables"
