@@ -32,6 +32,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_hyper.images import resize_uint8_hwc
 from lerobot_hyper.lerobot_compat import lerobot_metaworld_module
+from lerobot_hyper_envs.dataset_writer import OutputDatasetConfig
 from lerobot_hyper_envs.metaworld.record import (
     FPS,
     ROBOT_TYPE,
@@ -47,7 +48,8 @@ GOALS = {"pixels": 5.0, "state": 100.0}
 
 def record_with_lerobot_env(tasks: list[str], episodes: int, image_size: int, root: Path) -> int:
     """The baseline: LeRobot's Meta-World env at 480x480, each frame resized, written as the recorder writes."""
-    cfg = MetaworldRecordConfig(env=MetaworldTasksConfig(task=",".join(tasks)), image_size=image_size, root=root)
+    cfg = MetaworldRecordConfig(env=MetaworldTasksConfig(task=",".join(tasks)), image_size=image_size,
+                                dataset=OutputDatasetConfig(root=root))
     dataset = LeRobotDataset.create(repo_id="local/bench", fps=FPS, features=dataset_features(cfg), root=root,
                                     robot_type=ROBOT_TYPE, use_videos=False)
     frames = 0
@@ -74,7 +76,8 @@ def record_with_lerobot_env(tasks: list[str], episodes: int, image_size: int, ro
 
 def record_with_recorder(tasks: list[str], episodes: int, root: Path, **flags) -> int:
     cfg = MetaworldRecordConfig(env=MetaworldTasksConfig(task=",".join(tasks)), episodes_per_task=episodes,
-                                root=root, repo_id="local/bench", keep_failed=True, **flags)
+                                dataset=OutputDatasetConfig(repo_id="local/bench", root=root), keep_failed=True,
+                                **flags)
     return sum(summary.frames for summary in record(cfg))
 
 

@@ -19,6 +19,7 @@ import torch
 from common import command_line, print_machine, write_results
 from datasets.utils.logging import disable_progress_bar
 
+from lerobot_hyper_envs.dataset_writer import OutputDatasetConfig
 from lerobot_hyper_envs.metaworld.record import MetaworldRecordConfig, MetaworldTasksConfig, record
 
 # (label, substrings of "file:function" whose cumulative time is that part); the first match of a call tree wins,
@@ -75,7 +76,8 @@ def main() -> None:
         for mode, flags in modes.items():
             root = Path(scratch) / mode
             cfg = MetaworldRecordConfig(env=MetaworldTasksConfig(task=args.tasks), episodes_per_task=args.episodes,
-                                        root=root, repo_id="local/profile", keep_failed=True, **flags)
+                                        dataset=OutputDatasetConfig(repo_id="local/profile", root=root),
+                                        keep_failed=True, **flags)
             results[mode] = profile(cfg)
             shutil.rmtree(root)
             print(f"{mode} ({results[mode]['total_s']:.1f} s under cProfile):")

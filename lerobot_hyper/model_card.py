@@ -12,13 +12,14 @@ How a card reaches the Hub:
 - LeRobot 0.7 publishes with a free function that renders LeRobot's generic card from the configs and calls no
   hook of the policy. Like LeRobot's own `generate_model_card(model_cfg, cfg, dataset_meta)`,
   `generate_model_card` here renders a card from a checkpoint and its training config alone, and
-  `lerobot-hyper-model-card` writes it into the checkpoint folder and, with `--push_to_hub=true`, uploads it
-  as the Hub repo's README.md.
+  `lerobot-hyper-model-card` writes it into the checkpoint folder and, with `--policy.push_to_hub=true`, uploads
+  it as the Hub repo's README.md.
 """
 
 import importlib.metadata
 import json
 import logging
+import sys
 from dataclasses import dataclass
 from importlib.resources import files
 from pathlib import Path
@@ -27,8 +28,12 @@ from typing import Any
 import jinja2
 from huggingface_hub import ModelCard, ModelCardData
 
+from lerobot_hyper.deprecated_flags import rename_deprecated_flags
+
 DISTRIBUTION = "lerobot_policy_hyper"
 TRAIN_CONFIG_NAME = "train_config.json"
+# The previous release's flags of lerobot-hyper-model-card, accepted until the next one.
+DEPRECATED_FLAGS = {"--push_to_hub": "--policy.push_to_hub"}
 
 
 @dataclass(frozen=True)
@@ -241,7 +246,7 @@ def write_model_card(checkpoint: Path) -> ModelCard:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """`lerobot-hyper-model-card --policy.path=<pretrained_model dir> [--push_to_hub=true
+    """`lerobot-hyper-model-card --policy.path=<pretrained_model dir> [--policy.push_to_hub=true
     [--policy.repo_id=...]]`"""
     import argparse
 
@@ -258,21 +263,28 @@ def main(argv: list[str] | None = None) -> None:
         required=True,
         help="a pretrained_model directory written by lerobot-train (with its train_config.json)",
     )
-    parser.add_argument("--push_to_hub", type=lambda v: v.lower() in ("1", "true", "yes"), default=False)
+    parser.add_argument(
+        "--policy.push_to_hub",
+        dest="push_to_hub",
+        type=lambda v: v.lower() in ("1", "true", "yes"),
+        default=False,
+        help="upload README.md to the Hub (the flag of lerobot-train)",
+    )
     parser.add_argument(
         "--policy.repo_id",
         dest="repo_id",
         default=None,
         help="the Hub repo to upload README.md to (default: the checkpoint's --policy.repo_id)",
     )
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = parser.parse_args(rename_deprecated_flags(argv, DEPRECATED_FLAGS, parser.prog))
     card = write_model_card(args.path)
     print(f"Model card written to {args.path / 'README.md'}")
     if args.push_to_hub:
         repo_id = args.repo_id or json.loads((args.path / "config.json").read_text()).get("repo_id")
         if not repo_id:
             parser.error(
-                "--push_to_hub=true needs --policy.repo_id=<owner/name> (the checkpoint names no repo_id)"
+                "--policy.push_to_hub=true needs --policy.repo_id=<owner/name> (the checkpoint names no repo_id)"
             )
         card.push_to_hub(repo_id, commit_message="Model card of lerobot_policy_hyper")
         print(f"Model card uploaded to https://huggingface.co/{repo_id}")

@@ -33,7 +33,7 @@ DATA="$OUT/data"
 if [ ! -f "$DATA/meta/info.json" ]; then
   echo "== record $K_SHOT scripted-expert demos per task of $TASKS (state)"
   run "$BIN/lerobot-hyper-record" --env.task="$TASKS" --episodes_per_task="$K_SHOT" --obs_type=agent_pos \
-    --full_state=true --root="$DATA" --repo_id=local/detach_fewshot --seed=1
+    --full_state=true --dataset.root="$DATA" --dataset.repo_id=local/detach_fewshot --seed=1
 fi
 IFS=, read -ra TASK_LIST <<< "$TASKS"
 
@@ -48,7 +48,7 @@ adapt_all() {  # checkpoint output_dir seed initial_weights -> the checkpoint wi
     if [ ! -f "$step/pretrained_model/model.safetensors" ]; then
       run "$BIN/lerobot-hyper-adapt" --policy.path="$checkpoint" --dataset.repo_id=local/detach_fewshot \
         --dataset.root="$DATA" --dataset.episodes="$(episodes_of "$index")" --steps="$ADAPT_STEPS" \
-        --batch_size="$BATCH_SIZE" --lr="$LR" --seed="$seed" --initial_weights="$initial" --output_dir="$step"
+        --batch_size="$BATCH_SIZE" --optimizer.lr="$LR" --seed="$seed" --initial_weights="$initial" --output_dir="$step"
     fi
     checkpoint="$step/pretrained_model"
   done

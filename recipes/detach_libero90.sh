@@ -56,7 +56,7 @@ fi
 run() { if [ "${DRY_RUN:-0}" = 1 ]; then printf '%q ' "$@"; echo; else "$@"; fi; }
 
 split() {  # split key -> the JSON list the splits module prints
-  "$BIN/python" -m lerobot_hyper_envs.libero.splits --repo_id="$DATASET_REPO_ID" ${DATASET_ROOT:+--root="$DATASET_ROOT"} \
+  "$BIN/python" -m lerobot_hyper_envs.libero.splits --dataset.repo_id="$DATASET_REPO_ID" ${DATASET_ROOT:+--dataset.root="$DATASET_ROOT"} \
     --split="$1" --episodes_per_task="$EPISODES_PER_TASK" | "$BIN/python" -c "import json,sys; print(json.load(sys.stdin)['$2'])"
 }
 TRAIN_EPISODES="${TRAIN_EPISODES:-$(split train dataset.episodes)}"

@@ -42,7 +42,7 @@ if [ -d "$DATA" ]; then
 else
   echo "== 1/3 record: $EPISODES expert episodes per task of $TASKS ($OBS) -> $DATA"
   "$BIN/lerobot-hyper-record" --env.task="$TASKS" --episodes_per_task="$EPISODES" "${RECORD_ARGS[@]}" \
-    --root="$DATA" --repo_id=local/detach_metaworld --seed=0
+    --dataset.root="$DATA" --dataset.repo_id=local/detach_metaworld --seed=0
 fi
 
 echo "== 2/3 train: lerobot-train --policy.type=detach, $STEPS steps"

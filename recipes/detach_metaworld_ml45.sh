@@ -50,9 +50,9 @@ run() { if [ "${DRY_RUN:-0}" = 1 ]; then printf '%q ' "$@"; echo; else "$@"; fi;
 
 echo "== 1/4 record $EPISODES expert demos per training task, $K_SHOT per test task"
 run "$BIN/lerobot-hyper-record" --env.task="$TRAIN_TASKS" --episodes_per_task="$EPISODES" --image_size="$IMAGE_SIZE" \
-  --root="$OUT/data/train" --repo_id=local/ml45_train --seed=0
+  --dataset.root="$OUT/data/train" --dataset.repo_id=local/ml45_train --seed=0
 run "$BIN/lerobot-hyper-record" --env.task="$TEST_TASKS" --episodes_per_task="$K_SHOT" --image_size="$IMAGE_SIZE" \
-  --root="$OUT/data/test" --repo_id=local/ml45_test --seed=1
+  --dataset.root="$OUT/data/test" --dataset.repo_id=local/ml45_test --seed=1
 
 echo "== 2/4 train detach ($STEPS steps, batch $BATCH_SIZE)"
 run "$BIN/lerobot-train" --policy.type=detach "${POLICY_ARGS[@]}" --policy.device="$DEVICE" --policy.push_to_hub=false \

@@ -85,7 +85,7 @@ DATA="$OUT/data"
 if [ ! -f "$DATA/meta/info.json" ]; then
   echo "== record $DEMOS scripted-expert demos per task of $TASKS ($OBS)"
   run "$BIN/lerobot-hyper-record" --env.task="$TASKS" --episodes_per_task="$DEMOS" "${RECORD_ARGS[@]}" \
-    --root="$DATA" --repo_id=local/detach_mt10 --seed=0
+    --dataset.root="$DATA" --dataset.repo_id=local/detach_mt10 --seed=0
 fi
 
 finished_step() {  # a run directory -> the step of its last checkpoint (0 if none)

@@ -68,7 +68,7 @@ fi
 record() {  # record <root> <repo id> <tasks> <episodes> <seed>
   [[ -f "$1/meta/info.json" ]] && return
   lerobot-hyper-record --env.task="$(comma $3)" --episodes_per_task="$4" --obs_type=agent_pos --full_state=true \
-    --post_success_steps=3 --repo_id="$2" --root="$1" --seed="$5"
+    --post_success_steps=3 --dataset.repo_id="$2" --dataset.root="$1" --seed="$5"
 }
 record "$OUT/demos" local/mw_seen_demos "$SEEN" "$DEMOS" 0
 record "$OUT/prompts" local/mw_unseen_prompts "$UNSEEN" "$PROMPTS" 1

@@ -111,9 +111,9 @@ evaluate() {  # name, checkpoint, seed, results dir, eval dir, split
 
 echo "== record scripted-expert demos ($OBS): source $SOURCE_TASKS, target training tasks $TARGET_TRAIN_TASKS"
 record_once "$OUT/data/source" "$BIN/lerobot-hyper-record" --env.task="$SOURCE_TASKS" \
-  --episodes_per_task="$SOURCE_EPISODES" "${RECORD_ARGS[@]}" --repo_id=local/mw_source --seed=0
+  --episodes_per_task="$SOURCE_EPISODES" "${RECORD_ARGS[@]}" --dataset.repo_id=local/mw_source --seed=0
 record_once "$OUT/data/target" "$BIN/lerobot-hyper-record" --env.task="$TARGET_TRAIN_TASKS" \
-  --episodes_per_task="$TARGET_EPISODES" "${RECORD_ARGS[@]}" --repo_id=local/mw_target --seed=0
+  --episodes_per_task="$TARGET_EPISODES" "${RECORD_ARGS[@]}" --dataset.repo_id=local/mw_target --seed=0
 
 COMMON=(--policy.device=cpu --policy.push_to_hub=false --log_freq=100 --num_workers="$NUM_WORKERS"
   "${TRACKING_OFF[@]}")

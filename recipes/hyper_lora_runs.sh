@@ -64,7 +64,7 @@ record_once() {  # dataset root, recorder command... (recorded into <root>.parti
     return
   fi
   run rm -rf "$root.partial"  # a recording this recipe started and did not finish
-  run "$@" --root="$root.partial"
+  run "$@" --dataset.root="$root.partial"
   run mv "$root.partial" "$root"
 }
 

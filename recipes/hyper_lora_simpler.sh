@@ -77,14 +77,14 @@ evaluate() {  # name, checkpoint, seed, results dir, eval dir, split
 COMMON=(--policy.device="$DEVICE" --policy.push_to_hub=false --num_workers=0 "${TRACKING_OFF[@]}")
 echo "== record the motion planner's demos ($EPISODES per task): target training tasks $TARGET_TRAIN_TASKS"
 record_once "$OUT/data/target" "$BIN/lerobot-hyper-maniskill-record" --env.task="$TARGET_TRAIN_TASKS" \
-  --episodes_per_task="$EPISODES" --obs_format="$OBS_FORMAT" --repo_id=local/ms_target --seed=1
+  --episodes_per_task="$EPISODES" --obs_format="$OBS_FORMAT" --dataset.repo_id=local/ms_target --seed=1
 if [ "$BASE" = scratch ]; then
   if [ -n "${BASE_DATASET_REPO_ID:-}" ]; then
     SOURCE_DATA=(--dataset.repo_id="$BASE_DATASET_REPO_ID" ${BASE_DATASET_ROOT:+--dataset.root="$BASE_DATASET_ROOT"})
   else
     echo "== record the motion planner's demos ($EPISODES per task): source tasks $SOURCE_TASKS"
     record_once "$OUT/data/source" "$BIN/lerobot-hyper-maniskill-record" --env.task="$SOURCE_TASKS" \
-      --episodes_per_task="$EPISODES" --obs_format="$OBS_FORMAT" --repo_id=local/ms_source --seed=0
+      --episodes_per_task="$EPISODES" --obs_format="$OBS_FORMAT" --dataset.repo_id=local/ms_source --seed=0
     SOURCE_DATA=(--dataset.repo_id=local/ms_source --dataset.root="$OUT/data/source")
   fi
   train_run "detach base, trained on the source tasks" "$OUT/train/base" "$BASE_STEPS" "${DETACH[@]}" \

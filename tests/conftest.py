@@ -107,13 +107,14 @@ RECORDED_TASKS = ("reach-v3", "button-press-topdown-v3")
 @pytest.fixture(scope="session")
 def recorded_metaworld_root(tmp_path_factory):
     """Two Meta-World tasks x 1 scripted-expert episode, recorded in the real simulator at 32x32."""
+    from lerobot_hyper_envs.dataset_writer import OutputDatasetConfig
     from lerobot_hyper_envs.metaworld.record import MetaworldRecordConfig, MetaworldTasksConfig, record
 
     root = tmp_path_factory.mktemp("recorded") / "metaworld"
     record(
         MetaworldRecordConfig(
-            env=MetaworldTasksConfig(task=",".join(RECORDED_TASKS)), episodes_per_task=1, root=root,
-            repo_id="local/metaworld_test", image_size=32, seed=0,
+            env=MetaworldTasksConfig(task=",".join(RECORDED_TASKS)), episodes_per_task=1,
+            dataset=OutputDatasetConfig(repo_id="local/metaworld_test", root=root), image_size=32, seed=0,
         )
     )
     return root
@@ -158,7 +159,7 @@ def libero_replayed(tmp_path_factory):
     instruction = write_libero_demo_file(out / "demo.hdf5", task_id=0, num_demos=LIBERO_DEMOS,
                                          steps=LIBERO_DEMO_STEPS)
     printed = run_cli(Path(sys.executable).parent / "lerobot-hyper-libero-replay", f"--hdf5={out / 'demo.hdf5'}",
-                      f"--root={out / 'data'}", "--repo_id=local/libero_test", "--keep_failed=true")
+                      f"--dataset.root={out / 'data'}", "--dataset.repo_id=local/libero_test", "--keep_failed=true")
     return out / "data", instruction, printed
 
 

@@ -206,7 +206,7 @@ def adapt_args(w: World, dataset: str = "clean", *extra: str, checkpoint: str = 
 
 def record_args(w: World, *extra: str, episodes: int = 2) -> list[str]:
     return ["--env.task=reach-v3", "--obs_type=agent_pos", f"--episodes_per_task={episodes}",
-            f"--root={w.out / 'demos'}", *extra]
+            f"--dataset.root={w.out / 'demos'}", *extra]
 
 
 # ---- what must be left on disk -----------------------------------------------------------------------------
@@ -267,6 +267,10 @@ CASES = [
          before=user_folder("demos.partial"), left=untouched("demos.partial")),
     Case("record-every-episode-fails", "lerobot-hyper-record",
          lambda w: record_args(w, "--max_episode_steps=3"), "The expert failed all 2 episode(s)",
+         left=nothing_at("demos")),
+    Case("record-deprecated-flag-beside-its-new-name", "lerobot-hyper-record",
+         lambda w: record_args(w, f"--root={w.out / 'other'}"),
+         "ConfigError: lerobot-hyper-record: --root is the deprecated name of --dataset.root; pass --dataset.root",
          left=nothing_at("demos")),
     # lerobot-train, detach
     Case("train-detach-nan-action", "lerobot-train", lambda w: train_args(w, "nan_action", *DETACH),
@@ -370,7 +374,11 @@ CASES = [
     Case("adapt-nan-action", "lerobot-hyper-adapt", lambda w: adapt_args(w, "nan_action"),
          "'action' contains NaN or inf values; expected finite actions.", left=nothing_at("adapted")),
     Case("adapt-loss-overflows", "lerobot-hyper-adapt",
-         lambda w: adapt_args(w, "clean", "--lr=1e30", "--steps=3"),
+         lambda w: adapt_args(w, "clean", "--optimizer.lr=1e30", "--policy.device=cpu", "--steps=3"),
+         "The detach adaptation training loss is", left=nothing_at("adapted")),
+    # the previous release's flags (accepted, with a deprecation line, until the next release)
+    Case("adapt-deprecated-flags-still-apply", "lerobot-hyper-adapt",
+         lambda w: adapt_args(w, "clean", "--lr=1e30", "--device=cpu", "--steps=3"),
          "The detach adaptation training loss is", left=nothing_at("adapted")),
     Case("adapt-other-state-shape", "lerobot-hyper-adapt", lambda w: adapt_args(w, "wide_state"),
          "has 'observation.state' of shape (6,), but this detach policy expects (4,)",
@@ -440,13 +448,13 @@ def interrupt_then_resume(cli: str, args: list[str], root: Path, signum: int, lo
     """Run a dataset writer, send `signum` once 3 source episodes are finished, check what it left, run
     `between()`, then resume it to completion."""
     staging = root.with_name(root.name + ".partial")
-    process = Started(cli, [*args, f"--root={root}"], logs)
+    process = Started(cli, [*args, f"--dataset.root={root}"], logs)
     stderr = process.interrupt_when(lambda: finished_episodes(staging) >= 3, signum)
     assert process.returncode == 128 + signum, stderr[-3000:]
     assert "--resume=true to continue" in last_printed(stderr)
     assert not root.exists() and finished_episodes(staging) >= 3
     between()
-    resumed = run(cli, [*args, f"--root={root}", "--resume=true"])
+    resumed = run(cli, [*args, f"--dataset.root={root}", "--resume=true"])
     assert resumed.returncode == 0, report(resumed)
     assert not staging.exists() and json.loads((root / "recording.json").read_text())["complete"]
 
@@ -457,7 +465,7 @@ RECORDING = ["--env.task=reach-v3,push-v3", "--obs_type=agent_pos", "--episodes_
 @pytest.fixture(scope="module")
 def uninterrupted_recording(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("reference") / "demos"
-    result = run("lerobot-hyper-record", [*RECORDING, f"--root={root}"])
+    result = run("lerobot-hyper-record", [*RECORDING, f"--dataset.root={root}"])
     assert result.returncode == 0, report(result)
     return root
 
@@ -468,10 +476,10 @@ def test_interrupted_recording_resumes_to_the_uninterrupted_dataset(signum, tmp_
     root = tmp_path / "demos"
 
     def refused_without_the_same_flags() -> None:
-        again = run("lerobot-hyper-record", [*RECORDING, f"--root={root}"])
+        again = run("lerobot-hyper-record", [*RECORDING, f"--dataset.root={root}"])
         assert again.returncode == 1, report(again)
         assert "pass --resume=true to continue it" in last_line(again)
-        other = run("lerobot-hyper-record", [*RECORDING, f"--root={root}", "--resume=true", "--seed=1"])
+        other = run("lerobot-hyper-record", [*RECORDING, f"--dataset.root={root}", "--resume=true", "--seed=1"])
         assert other.returncode == 1, report(other)
         assert "was started with --seed=0, this run has --seed=1" in last_line(other)
 
@@ -481,14 +489,14 @@ def test_interrupted_recording_resumes_to_the_uninterrupted_dataset(signum, tmp_
     for key in theirs:
         np.testing.assert_array_equal(ours[key], theirs[key], err_msg=key)
     if signum == signal.SIGTERM:
-        complete = run("lerobot-hyper-record", [*RECORDING, f"--root={root}", "--resume=true"])
+        complete = run("lerobot-hyper-record", [*RECORDING, f"--dataset.root={root}", "--resume=true"])
         assert complete.returncode == 0 and f"output: {root}" in complete.stdout, report(complete)
 
 
 def test_interrupted_conversion_resumes(tmp_path):
     source = tmp_path / "libero_source"
     make_libero_source(source, episodes=40)
-    args = ["--source.repo_id=local/tiny", f"--source.root={source}", "--video=false"]
+    args = ["--source.repo_id=local/tiny", f"--source.root={source}", "--dataset.video=false"]
     interrupt_then_resume("lerobot-hyper-libero-convert", args, tmp_path / "out", signal.SIGINT,
                           tmp_path / "logs")
     ours, theirs = dataset_columns(tmp_path / "out"), dataset_columns(source)

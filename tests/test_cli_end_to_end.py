@@ -29,7 +29,7 @@ def policy_flags() -> list[str]:
 def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("e2e")
     run(BIN / "lerobot-hyper-record", f"--env.task={TASKS}", "--episodes_per_task=1", "--image_size=32",
-        f"--root={out / 'data'}", "--repo_id=local/e2e", "--seed=0")
+        f"--dataset.root={out / 'data'}", "--dataset.repo_id=local/e2e", "--seed=0")
     run(BIN / "lerobot-train", "--policy.type=detach", *policy_flags(), "--dataset.repo_id=local/e2e",
         f"--dataset.root={out / 'data'}", "--batch_size=8", "--steps=4", "--save_freq=2", "--log_freq=2",
         "--num_workers=0", "--wandb.enable=false", f"--output_dir={out / 'train'}")
@@ -94,7 +94,7 @@ def test_state_only_record_train_eval(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
     run(BIN / "lerobot-hyper-record", f"--env.task={TASKS}", "--episodes_per_task=2", "--obs_type=agent_pos",
-        "--full_state=true", f"--root={tmp_path / 'data'}", "--repo_id=local/state", "--seed=0")
+        "--full_state=true", f"--dataset.root={tmp_path / 'data'}", "--dataset.repo_id=local/state", "--seed=0")
     features = LeRobotDatasetMetadata("local/state", root=tmp_path / "data").features
     assert {"observation.state", "observation.environment_state"} <= set(features)
     assert not any(key.startswith("observation.image") for key in features)

@@ -12,6 +12,8 @@ from safetensors.torch import save_model
 from torch import nn
 
 from lerobot_hyper.checkpoints import CheckpointMismatchError, load_weights_strictly
+from lerobot_hyper.deprecated_flags import rename_deprecated_flags, renamed_settings
+from lerobot_hyper.errors import ConfigError
 from lerobot_hyper.finite import NonFiniteError, check_finite, check_finite_loss
 from lerobot_hyper.hub import local_snapshot
 from lerobot_hyper.images import resize_images, resize_uint8_hwc
@@ -223,3 +225,27 @@ def test_batch_norm_folded_into_convolutions_at_inference_gives_the_same_feature
         reference = encoder.backbones[0](batch["observation.image"].contiguous(memory_format=encoder._memory_format))
         torch.testing.assert_close(encoder(batch), reference, rtol=1e-4, atol=1e-4)
     assert fold_batch_norm(ObservationEncoder(features, 32, "resnet18", None, True).backbones[0]) is None
+
+
+def test_deprecated_flags_are_renamed_in_both_forms_with_one_line_each(capsys):
+    renamed = {"--root": "--dataset.root", "--lr": "--optimizer.lr"}
+    argv = ["--root=/tmp/x", "--lr", "3e-4", "--source.root=/s", "--rooted=1", "--steps=2"]
+    assert rename_deprecated_flags(argv, renamed, "tool") == [
+        "--dataset.root=/tmp/x", "--optimizer.lr", "3e-4", "--source.root=/s", "--rooted=1", "--steps=2",
+    ]
+    assert capsys.readouterr().err.splitlines() == [
+        "tool: --root is deprecated and will be removed in the next release; use --dataset.root.",
+        "tool: --lr is deprecated and will be removed in the next release; use --optimizer.lr.",
+    ]
+    unrelated = ["--dataset.root=/tmp/x", "--steps", "2"]
+    assert rename_deprecated_flags(unrelated, renamed, "tool") == unrelated
+    assert capsys.readouterr().err == ""
+    with pytest.raises(ConfigError, match="--root is the deprecated name of --dataset.root; pass --dataset.root only"):
+        rename_deprecated_flags(["--root=/a", "--dataset.root", "/b"], renamed, "tool")
+
+
+def test_settings_of_the_previous_release_are_read_under_the_new_names():
+    renamed = {"--repo_id": "--dataset.repo_id", "--lr": "--optimizer.lr"}
+    old = {"repo_id": "local/x", "lr": 0.001, "env.task": "reach-v3"}
+    new = {"dataset.repo_id": "local/x", "optimizer.lr": 0.001, "env.task": "reach-v3"}
+    assert renamed_settings(old, renamed) == new

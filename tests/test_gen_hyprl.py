@@ -48,7 +48,7 @@ def zoo_root(tiny_dataset_root, tmp_path_factory):
     run_cli(
         zoo_main, "--source=bc", f"--dataset.repo_id={REPO_ID}", f"--dataset.root={tiny_dataset_root}",
         f"--output_dir={root}", "--steps=120", "--save_from_step=40", "--save_every=40", "--seeds_per_task=2",
-        "--hidden_dim=16", "--image_size=4", "--lr=3e-3",
+        "--hidden_dim=16", "--image_size=4", "--optimizer.lr=3e-3",
     )
     return root
 
@@ -298,8 +298,8 @@ def test_train_all_stages_and_eval_on_metaworld_through_the_clis(metaworld_sac_z
 
     zoo = PolicyZoo(metaworld_sac_zoo)
     prompts = tmp_path / "prompts"
-    run_cli(record_main, "--env.task=reach-v3", f"--root={prompts}", "--obs_type=agent_pos", "--full_state=true",
-            "--episodes_per_task=2", "--post_success_steps=3", "--repo_id=local/prompts")
+    run_cli(record_main, "--env.task=reach-v3", f"--dataset.root={prompts}", "--obs_type=agent_pos",
+            "--full_state=true", "--episodes_per_task=2", "--post_success_steps=3", "--dataset.repo_id=local/prompts")
     sizes = [f"--policy.{k}={json.dumps(v) if isinstance(v, list) else v}" for k, v in SMALL.items()]
     data = [f"--dataset.repo_id={zoo.manifest.rollouts_repo_id}", f"--dataset.root={zoo.rollouts_root}",
             "--batch_size=8", "--steps=6", "--save_freq=6", "--num_workers=0", "--policy.push_to_hub=false"]

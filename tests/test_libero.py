@@ -117,13 +117,14 @@ def test_convert_maps_camera_keys_with_lerobots_rename_map(libero_replayed, tmp_
 
     make_wrist_image_source(libero_replayed[0], tmp_path / "wrist")
     args = [BIN / "lerobot-hyper-libero-convert", "--source.repo_id=local/wrist", f"--source.root={tmp_path / 'wrist'}",
-            "--repo_id=local/converted", "--video=false"]
-    failed = subprocess.run([str(a) for a in args + [f"--root={tmp_path / 'bad'}"]], capture_output=True, text=True)
+            "--dataset.repo_id=local/converted", "--dataset.video=false"]
+    failed = subprocess.run([str(a) for a in args + [f"--dataset.root={tmp_path / 'bad'}"]], capture_output=True,
+                            text=True)
     assert failed.returncode != 0
     assert "'observation.images.image2' is missing" in failed.stderr and "--rename_map" in failed.stderr
     assert "has shape (128, 128, 3), expected (256, 256, 3)" not in failed.stderr  # images are resized, not refused
 
-    run(*args, f"--root={tmp_path / 'out'}",
+    run(*args, f"--dataset.root={tmp_path / 'out'}",
         '--rename_map={"observation.images.wrist_image": "observation.images.image2"}')
     converted = LeRobotDataset("local/converted", root=tmp_path / "out")
     assert set(SCHEMA) <= set(converted.meta.features)

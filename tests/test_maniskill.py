@@ -21,7 +21,7 @@ TASKS = ("PickCube-v1", "PushCube-v1", "StackCube-v1")
 def recorded(tmp_path_factory):
     out = tmp_path_factory.mktemp("maniskill")
     printed = run(BIN / "lerobot-hyper-maniskill-record", f"--env.task={','.join(TASKS)}", "--episodes_per_task=1",
-                  f"--root={out / 'data'}", "--repo_id=local/ms_test", "--seed=0")
+                  f"--dataset.root={out / 'data'}", "--dataset.repo_id=local/ms_test", "--seed=0")
     return out / "data", printed
 
 

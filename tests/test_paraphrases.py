@@ -318,8 +318,8 @@ def trained(tmp_path_factory) -> dict[str, Path]:
     per-sample paraphrases by lerobot-train."""
     out = tmp_path_factory.mktemp("paraphrases")
     run(BIN / "lerobot-hyper-record", f"--env.task={','.join(E2E_TASKS)}", "--episodes_per_task=1",
-        "--obs_type=agent_pos", "--full_state=true", f"--root={out / 'data'}", "--repo_id=local/paraphrases",
-        "--seed=0")
+        "--obs_type=agent_pos", "--full_state=true", f"--dataset.root={out / 'data'}",
+        "--dataset.repo_id=local/paraphrases", "--seed=0")
     sizes = {**SMALL_DETACH_OVERRIDES, "chunk_size": 1, "n_action_steps": 1}
     flags = [f"--policy.{k}={v}" for k, v in sizes.items()]
     checkpoints = {}

@@ -53,7 +53,7 @@ def build_zoo(dataset_root: Path, root: Path) -> Path:
     argv = [
         "lerobot-hyper-zoo", "--source=bc", f"--dataset.repo_id={REPO_ID}", f"--dataset.root={dataset_root}",
         f"--output_dir={root}", "--steps=40", "--save_from_step=20", "--save_every=20", "--seeds_per_task=1",
-        "--hidden_dim=16", "--image_size=4", "--lr=3e-3",
+        "--hidden_dim=16", "--image_size=4", "--optimizer.lr=3e-3",
     ]
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(sys, "argv", argv)

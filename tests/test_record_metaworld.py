@@ -4,6 +4,7 @@ Step counts below are those of Meta-World's scripted experts for this recorder's
 succeeds after 45 steps, push-v3 after 68 and coffee-button-v3 after 29.
 """
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -15,7 +16,9 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.envs.metaworld import DIFFICULTY_TO_TASKS, TASK_DESCRIPTIONS, MetaworldEnv
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
 
+from lerobot_hyper.errors import ConfigError
 from lerobot_hyper.images import resize_uint8_hwc
+from lerobot_hyper_envs.dataset_writer import OutputDatasetConfig
 from lerobot_hyper_envs.metaworld.env import NEW_ROLLOUT_OPTION, MetaworldTaskEnv
 from lerobot_hyper_envs.metaworld.record import (
     FPS,
@@ -34,7 +37,7 @@ TWO_TASKS = ["reach-v3", "push-v3"]
 def cli_args(tasks: str, root, *flags: str) -> list[str]:
     return [
         f"--env.task={tasks}",
-        f"--root={root}",
+        f"--dataset.root={root}",
         f"--image_size={IMAGE_SIZE}",
         "--episodes_per_task=1",
         *flags,
@@ -132,7 +135,8 @@ def test_state_only_recording_has_no_camera_and_never_renders(tmp_path, monkeypa
 
     monkeypatch.setattr(MetaworldTaskEnv, "_camera_frame", no_render)
     root = tmp_path / "state"
-    (summary,) = record(MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3"), root=root, episodes_per_task=2,
+    (summary,) = record(MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3"),
+                                              dataset=OutputDatasetConfig(root=root), episodes_per_task=2,
                                               obs_type="agent_pos", full_state=True))
     assert summary.recorded == 2
     dataset = LeRobotDataset("local/metaworld_reach-v3", root=root)
@@ -146,10 +150,10 @@ def test_state_only_recording_has_no_camera_and_never_renders(tmp_path, monkeypa
 def test_worker_processes_record_the_same_dataset(tmp_path):
     def recorded(num_workers):
         cfg = MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3,coffee-button-v3"),
-                                    root=tmp_path / str(num_workers), episodes_per_task=2, image_size=32,
-                                    num_workers=num_workers)
+                                    dataset=OutputDatasetConfig(root=tmp_path / str(num_workers)),
+                                    episodes_per_task=2, image_size=32, num_workers=num_workers)
         record(cfg)
-        return LeRobotDataset(cfg.repo_id, root=cfg.root)
+        return LeRobotDataset(cfg.dataset.repo_id, root=cfg.dataset.root)
 
     one, two = recorded(0), recorded(2)
     assert len(one) == len(two)
@@ -163,7 +167,7 @@ def test_console_script_records_full_state(tmp_path):
     # The console script pip installed beside this interpreter (the venv's bin/ need not be on PATH).
     script = Path(sys.executable).with_name("lerobot-hyper-record")
     result = subprocess.run(
-        [str(script), *cli_args("reach-v3", root, "--full_state=true", "--repo_id=local/reach")],
+        [str(script), *cli_args("reach-v3", root, "--full_state=true", "--dataset.repo_id=local/reach")],
         capture_output=True,
         text=True,
         timeout=300,
@@ -184,13 +188,58 @@ def test_console_script_records_full_state(tmp_path):
     torch.testing.assert_close(env_state[1:, 18:36], env_state[:-1, :18])
 
 
+def record_state_only(argv: list[str]) -> None:
+    """`lerobot-hyper-record` in this process, one state-only reach-v3 episode (nothing rendered)."""
+    num_threads = torch.get_num_threads()  # main() sets its process to one torch thread
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(sys, "argv", ["lerobot-hyper-record", "--env.task=reach-v3", "--episodes_per_task=1",
+                                    "--obs_type=agent_pos", *argv])
+        main()
+    torch.set_num_threads(num_threads)
+
+
+def test_dataset_flags_name_the_written_dataset(tmp_path, capsys):
+    root = tmp_path / "new"
+    record_state_only([f"--dataset.root={root}", "--dataset.repo_id=local/new_flags"])
+    assert "deprecated" not in capsys.readouterr().err
+    settings = json.loads((root / "recording.json").read_text())["settings"]
+    assert settings["dataset.repo_id"] == "local/new_flags" and "dataset.root" not in settings
+    assert LeRobotDataset("local/new_flags", root=root).num_episodes == 1
+
+
+def test_old_dataset_flags_still_work_with_a_deprecation_line(tmp_path, capsys):
+    root = tmp_path / "old"
+    record_state_only([f"--root={root}", "--repo_id", "local/old_flags"])
+    err = capsys.readouterr().err
+    for old, new in (("--root", "--dataset.root"), ("--repo_id", "--dataset.repo_id")):
+        assert (f"lerobot-hyper-record: {old} is deprecated and will be removed in the next release; use {new}."
+                in err.splitlines())
+    settings = json.loads((root / "recording.json").read_text())["settings"]
+    assert settings["dataset.repo_id"] == "local/old_flags"
+
+    # A dataset the previous release wrote records its settings under the old names; --resume=true still checks it.
+    record_file = root / "recording.json"
+    record_data = json.loads(record_file.read_text())
+    old_names = {"dataset.repo_id": "repo_id", "dataset.video": "video"}
+    record_data["settings"] = {old_names.get(key, key): value for key, value in record_data["settings"].items()}
+    record_file.write_text(json.dumps(record_data))
+    record_state_only([f"--dataset.root={root}", "--dataset.repo_id=local/old_flags", "--resume=true"])
+    assert f"output: {root}" in capsys.readouterr().out
+
+
+def test_an_old_flag_beside_its_new_name_is_an_error(tmp_path):
+    with pytest.raises(ConfigError, match="--root is the deprecated name of --dataset.root; pass --dataset.root only"):
+        record_state_only([f"--root={tmp_path / 'a'}", f"--dataset.root={tmp_path / 'b'}"])
+    assert not any(tmp_path.iterdir())
+
+
 @pytest.mark.slow
 def test_failed_episodes_are_dropped_and_counted(tmp_path):
     # 45 steps are too few for push-v3 (68) but enough for coffee-button-v3 (29).
     root = tmp_path / "mixed"
     cfg = MetaworldRecordConfig(
         env=MetaworldTasksConfig(task="push-v3,coffee-button-v3"),
-        root=root,
+        dataset=OutputDatasetConfig(root=root),
         episodes_per_task=1,
         image_size=IMAGE_SIZE,
         max_episode_steps=45,
@@ -199,7 +248,7 @@ def test_failed_episodes_are_dropped_and_counted(tmp_path):
     assert (push.name, push.recorded, push.failed, push.frames) == ("push-v3", 0, 1, 0)
     assert (coffee.recorded, coffee.failed) == (1, 0)
 
-    dataset = LeRobotDataset(cfg.repo_id, root=root)
+    dataset = LeRobotDataset(cfg.dataset.repo_id, root=root)
     assert dataset.num_episodes == 1 and len(dataset) == coffee.frames < 45
     assert set(column(dataset, "episode_index").tolist()) == {0}
     assert {dataset[i]["task"] for i in range(len(dataset))} == {TASK_DESCRIPTIONS["coffee-button-v3"]}
@@ -210,17 +259,16 @@ def test_keep_failed_keeps_failed_episodes_as_video(tmp_path):
     root = tmp_path / "kept"
     cfg = MetaworldRecordConfig(
         env=MetaworldTasksConfig(task="reach-v3"),
-        root=root,
+        dataset=OutputDatasetConfig(root=root, video=True),
         episodes_per_task=2,
         image_size=IMAGE_SIZE,
         max_episode_steps=3,
         keep_failed=True,
-        video=True,
     )
     (reach,) = record(cfg)
     assert (reach.recorded, reach.failed, reach.frames) == (2, 2, 6)
 
-    dataset = LeRobotDataset(cfg.repo_id, root=root)
+    dataset = LeRobotDataset(cfg.dataset.repo_id, root=root)
     assert dataset.meta.features[OBS_IMAGE]["dtype"] == "video"
     assert dataset.num_episodes == 2 and len(dataset) == 6
     assert dataset[5][OBS_IMAGE].shape == (3, IMAGE_SIZE, IMAGE_SIZE)
@@ -230,7 +278,8 @@ def test_keep_failed_keeps_failed_episodes_as_video(tmp_path):
 def test_all_episodes_failing_is_an_error_and_leaves_nothing(tmp_path):
     root = tmp_path / "none"
     cfg = MetaworldRecordConfig(
-        env=MetaworldTasksConfig(task="reach-v3"), root=root, episodes_per_task=2, max_episode_steps=3
+        env=MetaworldTasksConfig(task="reach-v3"), dataset=OutputDatasetConfig(root=root), episodes_per_task=2,
+        max_episode_steps=3,
     )
     with pytest.raises(RuntimeError, match="failed all 2 episode"):
         record(cfg)
@@ -238,7 +287,8 @@ def test_all_episodes_failing_is_an_error_and_leaves_nothing(tmp_path):
 
 
 def test_unknown_task_is_an_error_naming_the_flag(tmp_path):
-    cfg = MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3,fly-v3"), root=tmp_path / "out")
+    cfg = MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3,fly-v3"),
+                                dataset=OutputDatasetConfig(root=tmp_path / "out"))
     with pytest.raises(ValueError, match=r"--env\.task.*fly-v3") as error:
         record(cfg)
     assert "MT10" in str(error.value) and "push-v3" in str(error.value)
@@ -246,8 +296,9 @@ def test_unknown_task_is_an_error_naming_the_flag(tmp_path):
 
 
 def test_existing_root_is_an_error_naming_the_flag(tmp_path):
-    with pytest.raises(FileExistsError, match="--root"):
-        record(MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3"), root=tmp_path))
+    with pytest.raises(FileExistsError, match="--dataset.root"):
+        record(MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3"),
+                                     dataset=OutputDatasetConfig(root=tmp_path)))
 
 
 def test_named_splits():

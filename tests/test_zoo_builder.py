@@ -96,13 +96,15 @@ def test_rollouts_run_past_success_for_the_post_success_states():
 
 def test_demos_end_with_the_same_post_success_states(tmp_path):
     """`lerobot-hyper-record --post_success_steps=3` records the states after success as the zoo records them."""
+    from lerobot_hyper_envs.dataset_writer import OutputDatasetConfig
     from lerobot_hyper_envs.metaworld.record import MetaworldRecordConfig, MetaworldTasksConfig, record
 
     lengths = {}
     for steps in (0, 3):
         root = tmp_path / f"post{steps}"
-        record(MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3"), episodes_per_task=1, root=root,
-                                     repo_id="local/post", obs_type="agent_pos", full_state=True,
+        record(MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3"), episodes_per_task=1,
+                                     dataset=OutputDatasetConfig(repo_id="local/post", root=root),
+                                     obs_type="agent_pos", full_state=True,
                                      post_success_steps=steps))
         lengths[steps] = LeRobotDataset("local/post", root=root).meta.total_frames
     assert lengths[3] == lengths[0] + 3

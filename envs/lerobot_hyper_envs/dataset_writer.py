@@ -1,7 +1,11 @@
 """The skeleton every dataset writer of this package shares: the Meta-World and ManiSkill recorders, LIBERO
 replay and LIBERO convert. Each turns a list of source episodes (a task's k-th expert episode, one demo of an
-hdf5 file, one episode of a source dataset) into a LeRobotDataset at `--root`; this module does the rest, the
-same for all of them:
+hdf5 file, one episode of a source dataset) into a LeRobotDataset at `--dataset.root`; this module does the rest,
+the same for all of them:
+
+- Flags: the dataset written is `--dataset.repo_id`, `--dataset.root` and `--dataset.video` (`OutputDatasetConfig`,
+  LeRobot's `lerobot-record` names); the previous release's `--repo_id`, `--root` and `--video` are accepted for
+  one more release (`DEPRECATED_DATASET_FLAGS`).
 
 - Staging: the dataset is written into `<root>.partial/dataset`, in a folder this run creates, and moved to
   `<root>` only once every source episode is done, so `<root>` never holds a partial dataset.
@@ -29,7 +33,9 @@ from pathlib import Path
 
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.datasets.video_utils import VideoEncodingManager
+from lerobot.utils.constants import HF_LEROBOT_HOME
 
+from lerobot_hyper.deprecated_flags import renamed_settings
 from lerobot_hyper.errors import ConfigError
 from lerobot_hyper.files import write_text_atomically
 from lerobot_hyper.interrupts import Interrupted, signals_deferred, stop_after_current_step
@@ -39,7 +45,30 @@ PROGRESS_FILE = "progress.json"
 RECORD_FILE = "recording.json"
 DATASET_DIR = "dataset"
 # Flags that change how a run goes, not what it writes: they may differ between a run and its resumption.
-RUN_ONLY_FLAGS = ("resume", "num_workers", "root")
+RUN_ONLY_FLAGS = ("resume", "num_workers", "dataset.root")
+# The previous release's names of the `--dataset.*` flags, accepted until the next one (and read in the settings
+# its runs recorded, so that they resume).
+DEPRECATED_DATASET_FLAGS = {
+    "--repo_id": "--dataset.repo_id", "--root": "--dataset.root", "--video": "--dataset.video",
+}
+
+
+@dataclass
+class OutputDatasetConfig:
+    """`--dataset.*` of a writer: the LeRobotDataset it writes (the names of LeRobot's `lerobot-record`)."""
+
+    # Dataset id written to the metadata. Default: the writer's own (see its module).
+    repo_id: str | None = None
+    # Output directory; must not exist yet. Defaults to `$HF_LEROBOT_HOME/<repo_id>`.
+    root: Path | None = None
+    # Store the cameras as MP4 video features instead of PNG images inside the parquet files.
+    video: bool = False
+
+    def resolve(self, default_repo_id: str) -> None:
+        """Fill in the defaults: `default_repo_id` when no repo id is given, then the root from the repo id."""
+        if self.repo_id is None:
+            self.repo_id = default_repo_id
+        self.root = HF_LEROBOT_HOME / self.repo_id if self.root is None else Path(self.root)
 
 
 @dataclass(frozen=True)
@@ -160,7 +189,7 @@ class DatasetWriter:
         if not (self.resume and record and record.get("complete")):
             known = " (a complete dataset of this writer; --resume=true checks it)" if record else ""
             raise FileExistsError(
-                f"--root={self.root} already exists{known}; pass a directory that does not exist yet."
+                f"--dataset.root={self.root} already exists{known}; pass a directory that does not exist yet."
             )
         self._check_settings(record, self.root)
         self._load_progress(record)
@@ -171,7 +200,7 @@ class DatasetWriter:
         record = _read_json(self.staging / PROGRESS_FILE)
         if record is None:
             raise FileExistsError(f"{self.staging} exists and was not created by {self.tool}; move it away "
-                                  "or choose another --root.")
+                                  "or choose another --dataset.root.")
         if not self.resume:
             raise FileExistsError(
                 f"{self.staging} holds an interrupted {self.tool} run ({len(record.get('finished', []))} "
@@ -204,9 +233,9 @@ class DatasetWriter:
     def _check_settings(self, record: dict, where: Path) -> None:
         if record.get("tool") != self.tool:
             raise FileExistsError(
-                f"{where} was written by {record.get('tool')!r}, not {self.tool}; choose another --root."
+                f"{where} was written by {record.get('tool')!r}, not {self.tool}; choose another --dataset.root."
             )
-        theirs = record.get("settings", {})
+        theirs = renamed_settings(record.get("settings", {}), DEPRECATED_DATASET_FLAGS)
         for key in sorted(set(theirs) | set(self.settings)):
             if theirs.get(key) != self.settings.get(key):
                 raise ConfigError(

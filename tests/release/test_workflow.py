@@ -80,8 +80,8 @@ def data(tmp_path_factory) -> Path:
         f"--env.task={','.join(TASKS)}",
         "--episodes_per_task=1",
         "--image_size=32",
-        f"--root={root}",
-        "--repo_id=local/mw",
+        f"--dataset.root={root}",
+        "--dataset.repo_id=local/mw",
         "--seed=0",
     )
     assert all(f"{task} " in printed for task in TASKS)

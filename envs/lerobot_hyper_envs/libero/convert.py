@@ -7,15 +7,16 @@ another size are resized with `lerobot_hyper.images.resize_uint8_hwc`. Nothing i
 simulator states, so this copies frames, actions and task strings. LeRobot v2.1 datasets must first go through
 LeRobot's own `python -m lerobot.datasets.v30.convert_dataset_v21_to_v30`.
 
-The dataset is written to `<root>.partial` and moved to `--root` when complete; an interrupted run (SIGINT,
-SIGTERM) keeps its finished episodes there and `--resume=true` continues it (`lerobot_hyper_envs.dataset_writer`).
+The dataset is written to `<root>.partial` and moved to `--dataset.root` when complete; an interrupted run
+(SIGINT, SIGTERM) keeps its finished episodes there and `--resume=true` continues it
+(`lerobot_hyper_envs.dataset_writer`). The source is read from `--source.repo_id` / `--source.root`.
 
 (Alternative without a copy: train on the source as it is and evaluate with
 `lerobot-eval --rename_map='{"observation.images.image2": "observation.images.wrist_image"}'`.)
 
 Example:
     lerobot-hyper-libero-convert --source.repo_id=IPEC-COMMUNITY/libero_90_no_noops_lerobot --source.root=/data/l90 \
-        --rename_map='{"observation.images.wrist_image": "observation.images.image2"}' --root=data/libero90
+        --rename_map='{"observation.images.wrist_image": "observation.images.image2"}' --dataset.root=data/libero90
 """
 
 import logging
@@ -27,15 +28,31 @@ import torch
 from lerobot.configs import parser
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.processor.rename_processor import RenameObservationsProcessorStep
-from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot.utils.utils import init_logging
 from tqdm import tqdm
 
+from lerobot_hyper.deprecated_flags import accept_deprecated_flags
 from lerobot_hyper.images import resize_uint8_hwc
 from lerobot_hyper.interrupts import exit_on_interrupt
 
-from ..dataset_writer import DatasetSpec, DatasetWriter, GroupSummary, SourceEpisode, flag_settings
-from .schema import FPS, IMAGE_KEYS, IMAGE_SIZE, ROBOT_TYPE, check_libero_features, libero_features
+from ..dataset_writer import (
+    DEPRECATED_DATASET_FLAGS,
+    DatasetSpec,
+    DatasetWriter,
+    GroupSummary,
+    SourceEpisode,
+    flag_settings,
+)
+from .schema import (
+    FPS,
+    IMAGE_KEYS,
+    IMAGE_SIZE,
+    ROBOT_TYPE,
+    LiberoDatasetConfig,
+    check_libero_features,
+    libero_features,
+)
 
 
 @dataclass
@@ -51,15 +68,13 @@ class LiberoConvertConfig:
     source: SourceDatasetConfig
     # Source key -> lerobot/libero key, as LeRobot's --rename_map.
     rename_map: dict[str, str] = field(default_factory=dict)
-    repo_id: str = "local/libero_converted"
-    # Output directory; must not exist yet. Defaults to `$HF_LEROBOT_HOME/<repo_id>`.
-    root: Path | None = None
+    # The dataset written; its repo id defaults to `local/libero_converted`.
+    dataset: LiberoDatasetConfig = field(default_factory=LiberoDatasetConfig)
     # Continue the interrupted run of these flags from `<root>.partial`, skipping its finished episodes.
     resume: bool = False
-    video: bool = True
 
     def __post_init__(self):
-        self.root = HF_LEROBOT_HOME / self.repo_id if self.root is None else Path(self.root)
+        self.dataset.resolve("local/libero_converted")
 
 
 def renamed_features(source: LeRobotDataset, rename_map: dict[str, str]) -> dict[str, dict]:
@@ -89,8 +104,9 @@ def convert(cfg: LiberoConvertConfig) -> list[GroupSummary]:
     check_libero_features(renamed_features(source, cfg.rename_map),
                           f"--source.repo_id={cfg.source.repo_id} after --rename_map={cfg.rename_map}")
     rename = RenameObservationsProcessorStep(rename_map=cfg.rename_map)
-    spec = DatasetSpec(repo_id=cfg.repo_id, root=cfg.root, fps=FPS, features=libero_features(cfg.video),
-                       robot_type=source.meta.robot_type or ROBOT_TYPE, use_videos=cfg.video)
+    spec = DatasetSpec(repo_id=cfg.dataset.repo_id, root=cfg.dataset.root, fps=FPS,
+                       features=libero_features(cfg.dataset.video), robot_type=source.meta.robot_type or ROBOT_TYPE,
+                       use_videos=cfg.dataset.video)
     writer = DatasetWriter(
         "lerobot-hyper-libero-convert", spec, flag_settings(cfg), cfg.resume, keep_failed=False,
         title=f"LIBERO conversion of {cfg.source.repo_id}", nothing_recorded="The source has no frame ({failed})",
@@ -115,6 +131,7 @@ def convert(cfg: LiberoConvertConfig) -> list[GroupSummary]:
 def main():
     init_logging()
     torch.set_num_threads(1)
+    accept_deprecated_flags(DEPRECATED_DATASET_FLAGS, "lerobot-hyper-libero-convert")
     exit_on_interrupt(convert)
 
 

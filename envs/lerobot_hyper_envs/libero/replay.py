@@ -8,30 +8,40 @@ demo's first state and steps through its actions; frames are what that env then 
 (`schema.observation_to_frame`). A replay stops when the simulator reports success; demos that never succeed are
 dropped unless `--keep_failed=true`. The summary reports how far each replay drifted from the recorded states.
 
-The dataset is written to `<root>.partial` and moved to `--root` when complete; an interrupted run (SIGINT,
-SIGTERM) keeps its finished demos there and `--resume=true` continues it (`lerobot_hyper_envs.dataset_writer`).
+The dataset is written to `<root>.partial` and moved to `--dataset.root` when complete; an interrupted run
+(SIGINT, SIGTERM) keeps its finished demos there and `--resume=true` continues it
+(`lerobot_hyper_envs.dataset_writer`).
 
 Example:
-    lerobot-hyper-libero-replay --hdf5=/data/libero_90 --root=data/libero90_replayed --repo_id=local/libero90
+    lerobot-hyper-libero-replay --hdf5=/data/libero_90 --dataset.root=data/libero90_replayed \
+        --dataset.repo_id=local/libero90
 """
 
 import json
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
 import torch
 from lerobot.configs import parser
-from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME
+from lerobot.utils.constants import ACTION
 from lerobot.utils.utils import init_logging
 
+from lerobot_hyper.deprecated_flags import accept_deprecated_flags
 from lerobot_hyper.errors import ConfigError, ConfigPathError
 from lerobot_hyper.interrupts import exit_on_interrupt
 
-from ..dataset_writer import DatasetSpec, DatasetWriter, GroupSummary, SourceEpisode, flag_settings
-from .schema import FPS, ROBOT_TYPE, libero_features, observation_to_frame
+from ..dataset_writer import (
+    DEPRECATED_DATASET_FLAGS,
+    DatasetSpec,
+    DatasetWriter,
+    GroupSummary,
+    SourceEpisode,
+    flag_settings,
+)
+from .schema import FPS, ROBOT_TYPE, LiberoDatasetConfig, libero_features, observation_to_frame
 
 # A no-op as OpenVLA's regeneration defines it: no arm motion and the gripper command unchanged.
 NOOP_ARM_NORM = 1e-4
@@ -41,13 +51,10 @@ NOOP_ARM_NORM = 1e-4
 class LiberoReplayConfig:
     # Comma list of LIBERO hdf5 files and/or directories holding them (every `*.hdf5` inside).
     hdf5: str
-    repo_id: str = "local/libero_replayed"
-    # Output directory; must not exist yet. Defaults to `$HF_LEROBOT_HOME/<repo_id>`.
-    root: Path | None = None
+    # The dataset written; its repo id defaults to `local/libero_replayed`.
+    dataset: LiberoDatasetConfig = field(default_factory=LiberoDatasetConfig)
     # Continue the interrupted run of these flags from `<root>.partial`, skipping its finished demos.
     resume: bool = False
-    # Store the two cameras as MP4 video, as `lerobot/libero` does (false: PNG images inside the parquet files).
-    video: bool = True
     # Keep demos whose replay never reaches success (counted as failed either way).
     keep_failed: bool = False
     # Leave out frames whose action is a no-op (OpenVLA's filter behind the `*_no_noops` Hub sets).
@@ -59,7 +66,7 @@ class LiberoReplayConfig:
         if self.max_demos is not None and self.max_demos < 1:
             raise ConfigError(f"--max_demos must be positive, got {self.max_demos}.")
         self.files  # noqa: B018  (validates --hdf5 early)
-        self.root = HF_LEROBOT_HOME / self.repo_id if self.root is None else Path(self.root)
+        self.dataset.resolve("local/libero_replayed")
 
     @property
     def files(self) -> list[Path]:
@@ -158,8 +165,9 @@ def demo_count(path: Path, max_demos: int | None) -> int:
 def replay(cfg: LiberoReplayConfig) -> list[GroupSummary]:
     files = cfg.files
     logging.info(f"Replaying the demos of {len(files)} LIBERO hdf5 file(s)")
-    spec = DatasetSpec(repo_id=cfg.repo_id, root=cfg.root, fps=FPS, features=libero_features(cfg.video),
-                       robot_type=ROBOT_TYPE, use_videos=cfg.video)
+    spec = DatasetSpec(repo_id=cfg.dataset.repo_id, root=cfg.dataset.root, fps=FPS,
+                       features=libero_features(cfg.dataset.video), robot_type=ROBOT_TYPE,
+                       use_videos=cfg.dataset.video)
     writer = DatasetWriter(
         "lerobot-hyper-libero-replay", spec, flag_settings(cfg), cfg.resume, cfg.keep_failed,
         title="LIBERO demo replay", nothing_recorded="No replay succeeded ({failed} failed)", group_header="file",
@@ -178,6 +186,7 @@ def replay(cfg: LiberoReplayConfig) -> list[GroupSummary]:
 def main():
     init_logging()
     torch.set_num_threads(1)  # frame conversion is tiny; torch threads would only compete with the renderer
+    accept_deprecated_flags(DEPRECATED_DATASET_FLAGS, "lerobot-hyper-libero-replay")
     exit_on_interrupt(replay)
 
 

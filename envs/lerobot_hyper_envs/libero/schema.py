@@ -7,11 +7,15 @@ episode. Its images are the simulator's frames rotated by 180 degrees, which is 
 does to evaluation frames, so `observation_to_frame` builds dataset frames with exactly that step.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 from lerobot.envs.utils import preprocess_observation
 from lerobot.processor.env_processor import LiberoProcessorStep
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
+
+from ..dataset_writer import OutputDatasetConfig
 
 IMAGE_KEY = f"{OBS_IMAGES}.image"
 WRIST_IMAGE_KEY = f"{OBS_IMAGES}.image2"
@@ -24,6 +28,14 @@ ROBOT_TYPE = "panda"
 STATE_NAMES = ["eef_x", "eef_y", "eef_z", "eef_axis_angle_x", "eef_axis_angle_y", "eef_axis_angle_z",
                "gripper_finger_left", "gripper_finger_right"]
 ACTION_NAMES = ["dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper"]
+
+
+@dataclass
+class LiberoDatasetConfig(OutputDatasetConfig):
+    """`--dataset.*` of the LIBERO writers."""
+
+    # Store the two cameras as MP4 video, as `lerobot/libero` does (false: PNG images inside the parquet files).
+    video: bool = True
 
 
 def libero_features(video: bool = True, image_size: int = IMAGE_SIZE) -> dict[str, dict]:

@@ -8,14 +8,19 @@ order, a fixed number per task (the unfiltered 90 x 50 layout of yzembodied/libe
 replay` of LIBERO's 90 files with every demo kept), and checks every episode's instruction against its task.
 
 Example (prints the `--dataset.episodes` and `--env.task_ids` values of a split):
-    python -m lerobot_hyper_envs.libero.splits --repo_id=local/libero90 --root=data/libero90 --split=train
+    python -m lerobot_hyper_envs.libero.splits --dataset.repo_id=local/libero90 --dataset.root=data/libero90 \
+        --split=train
 """
 
 import argparse
 import json
 from pathlib import Path
 
+from lerobot_hyper.deprecated_flags import accept_deprecated_flags
+
 SUITE = "libero_90"
+# The previous release's flags, accepted until the next one.
+DEPRECATED_FLAGS = {"--repo_id": "--dataset.repo_id", "--root": "--dataset.root"}
 HELD_OUT_SPATIAL = (
     "KITCHEN_SCENE1_open_the_top_drawer_of_the_cabinet_and_put_the_bowl_in_it",
     "KITCHEN_SCENE1_put_the_black_bowl_on_top_of_the_cabinet",
@@ -72,10 +77,11 @@ def split_episodes(meta, split: str, episodes_per_task: int = 50) -> list[int]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description="DeTaCH's LIBERO-90 split as lerobot-train / lerobot-eval flags")
-    parser.add_argument("--repo_id", required=True)
-    parser.add_argument("--root", type=Path, default=None)
+    parser.add_argument("--dataset.repo_id", dest="repo_id", required=True)
+    parser.add_argument("--dataset.root", dest="root", type=Path, default=None)
     parser.add_argument("--split", default="train")
     parser.add_argument("--episodes_per_task", type=int, default=50)
+    accept_deprecated_flags(DEPRECATED_FLAGS, "lerobot_hyper_envs.libero.splits")
     args = parser.parse_args()
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 

@@ -11,29 +11,39 @@ exactly what its controller then achieves, so replaying the actions open loop dr
 
 Seeds: episode k of the i-th task of `tasks.SOLUTIONS` resets with `seed + 10000 * i + k`.
 
-The dataset is written to `<root>.partial` and moved to `--root` when complete; an interrupted run (SIGINT,
-SIGTERM) keeps its finished episodes there and `--resume=true` continues it (`lerobot_hyper_envs.dataset_writer`).
+The dataset is written to `<root>.partial` and moved to `--dataset.root` when complete; an interrupted run
+(SIGINT, SIGTERM) keeps its finished episodes there and `--resume=true` continues it
+(`lerobot_hyper_envs.dataset_writer`).
 
 Example:
-    lerobot-hyper-maniskill-record --env.task=PickCube-v1,StackCube-v1 --episodes_per_task=10 --root=data/ms_bridge
+    lerobot-hyper-maniskill-record --env.task=PickCube-v1,StackCube-v1 --episodes_per_task=10 \
+        --dataset.root=data/ms_bridge
 """
 
 import importlib
 import logging
-from dataclasses import dataclass
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
 import torch
 from lerobot.configs import parser
-from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot.utils.utils import init_logging
 
+from lerobot_hyper.deprecated_flags import accept_deprecated_flags
 from lerobot_hyper.errors import ConfigError
 from lerobot_hyper.interrupts import exit_on_interrupt
 
-from ..dataset_writer import DatasetSpec, DatasetWriter, GroupSummary, SourceEpisode, flag_settings
+from ..dataset_writer import (
+    DEPRECATED_DATASET_FLAGS,
+    DatasetSpec,
+    DatasetWriter,
+    GroupSummary,
+    OutputDatasetConfig,
+    SourceEpisode,
+    flag_settings,
+)
 from .env import FPS, first_camera_frame, make_maniskill_env
 from .formats import ACTION_DIM, ACTION_NAMES, STATE_DIM, end_effector_state, get_format
 from .mplib_numpy2 import restore_removed_copy_into_slot
@@ -54,16 +64,14 @@ class ManiSkillTasksConfig:
 @dataclass
 class ManiSkillRecordConfig:
     env: ManiSkillTasksConfig
+    # The dataset written; its repo id defaults to `local/maniskill_<tasks>`.
+    dataset: OutputDatasetConfig = field(default_factory=OutputDatasetConfig)
     episodes_per_task: int = 10
     # Observation layout: "bridge" (observation.images.image_0) or "fractal" (observation.images.image).
     obs_format: str = "bridge"
-    repo_id: str | None = None
-    # Output directory; must not exist yet. Defaults to `$HF_LEROBOT_HOME/<repo_id>`.
-    root: Path | None = None
     # Continue the interrupted run of these flags from `<root>.partial`, skipping its finished episodes.
     resume: bool = False
     seed: int = 0
-    video: bool = False
     # Keep episodes the solution did not solve (counted as failed either way).
     keep_failed: bool = False
 
@@ -76,15 +84,13 @@ class ManiSkillRecordConfig:
                              f"{', '.join(SOLUTIONS)}.")
         if not 1 <= self.episodes_per_task <= SEED_STRIDE:
             raise ConfigError(f"--episodes_per_task must be in [1, {SEED_STRIDE}], got {self.episodes_per_task}.")
-        if self.repo_id is None:
-            self.repo_id = "local/maniskill_" + "_".join(tasks)
-        self.root = HF_LEROBOT_HOME / self.repo_id if self.root is None else Path(self.root)
+        self.dataset.resolve("local/maniskill_" + "_".join(tasks))
 
 
 def dataset_features(cfg: ManiSkillRecordConfig) -> dict[str, dict]:
     fmt = get_format(cfg.obs_format)
     return {
-        fmt.image_key: {"dtype": "video" if cfg.video else "image", "shape": (fmt.height, fmt.width, 3),
+        fmt.image_key: {"dtype": "video" if cfg.dataset.video else "image", "shape": (fmt.height, fmt.width, 3),
                         "names": ["height", "width", "channels"]},
         OBS_STATE: {"dtype": "float32", "shape": (STATE_DIM,), "names": list(fmt.state_names)},
         ACTION: {"dtype": "float32", "shape": (ACTION_DIM,), "names": list(ACTION_NAMES)},
@@ -158,8 +164,8 @@ def record_task(writer: DatasetWriter, task: str, episodes: list[SourceEpisode],
 @parser.wrap()
 def record(cfg: ManiSkillRecordConfig) -> list[GroupSummary]:
     tasks = resolve_tasks(cfg.env.task)
-    spec = DatasetSpec(repo_id=cfg.repo_id, root=cfg.root, fps=FPS, features=dataset_features(cfg),
-                       robot_type="panda", use_videos=cfg.video)
+    spec = DatasetSpec(repo_id=cfg.dataset.repo_id, root=cfg.dataset.root, fps=FPS, features=dataset_features(cfg),
+                       robot_type="panda", use_videos=cfg.dataset.video)
     writer = DatasetWriter(
         "lerobot-hyper-maniskill-record", spec, flag_settings(cfg), cfg.resume, cfg.keep_failed,
         title=f"ManiSkill motion-planning demos ({cfg.obs_format} layout)",
@@ -178,6 +184,7 @@ def record(cfg: ManiSkillRecordConfig) -> list[GroupSummary]:
 def main():
     init_logging()
     torch.set_num_threads(1)
+    accept_deprecated_flags(DEPRECATED_DATASET_FLAGS, "lerobot-hyper-maniskill-record")
     exit_on_interrupt(record)
 
 

@@ -15,13 +15,15 @@ Seeds: episode k of task t resets with `seed + SEED_STRIDE * MT50.index(t) + k`,
 positions, so no two tasks share a seed and a task's demos do not depend on which other tasks are recorded in the
 same run. `--num_workers=N` records N episodes at a time in worker processes; the dataset is the same.
 
-The dataset is written to `<root>.partial` and moved to `--root` when complete; an interrupted run (SIGINT,
-SIGTERM) keeps its finished episodes there and `--resume=true` continues it (`lerobot_hyper_envs.dataset_writer`).
+The dataset is written to `<root>.partial` and moved to `--dataset.root` when complete; an interrupted run
+(SIGINT, SIGTERM) keeps its finished episodes there and `--resume=true` continues it
+(`lerobot_hyper_envs.dataset_writer`).
 
 Example:
     lerobot-hyper-record --env.task=MT10 --episodes_per_task=50 --obs_type=agent_pos --full_state=true \
-        --root=data/mt10_state
-    lerobot-hyper-record --env.task=reach-v3,push-v3 --episodes_per_task=2 --image_size=64 --root=/tmp/mw_demo
+        --dataset.root=data/mt10_state
+    lerobot-hyper-record --env.task=reach-v3,push-v3 --episodes_per_task=2 --image_size=64 \
+        --dataset.root=/tmp/mw_demo
 """
 
 import logging
@@ -31,23 +33,25 @@ import signal
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import closing
-from dataclasses import dataclass
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 from datasets.utils.logging import disable_progress_bar
 from lerobot.configs import parser
-from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
 from lerobot.utils.utils import init_logging
 from tqdm import tqdm
 
+from lerobot_hyper.deprecated_flags import accept_deprecated_flags
 from lerobot_hyper.errors import ConfigError
 from lerobot_hyper.interrupts import exit_on_interrupt
 from lerobot_hyper_envs.dataset_writer import (
+    DEPRECATED_DATASET_FLAGS,
     DatasetSpec,
     DatasetWriter,
     GroupSummary,
+    OutputDatasetConfig,
     SourceEpisode,
     flag_settings,
 )
@@ -78,12 +82,11 @@ class MetaworldTasksConfig:
 @dataclass
 class MetaworldRecordConfig:
     env: MetaworldTasksConfig
+    # The dataset written; its repo id defaults to `local/metaworld_<tasks>`. `--dataset.video=true` stores
+    # `observation.image` as an MP4 video feature instead of PNG images inside the parquet files.
+    dataset: OutputDatasetConfig = field(default_factory=OutputDatasetConfig)
     # Expert episodes run per task. Failed ones are dropped unless `keep_failed`, so a task may end up with fewer.
     episodes_per_task: int = 10
-    # Dataset id written to the metadata. Defaults to `local/metaworld_<tasks>`.
-    repo_id: str | None = None
-    # Output directory; must not exist yet. Defaults to `$HF_LEROBOT_HOME/<repo_id>`.
-    root: Path | None = None
     # Continue the interrupted run of these flags from `<root>.partial`, skipping its finished episodes.
     resume: bool = False
     # Base seed; see the module docstring for the per-episode scheme.
@@ -100,8 +103,6 @@ class MetaworldRecordConfig:
     shadowsize: int = 1024
     # Also store the raw 39-d Meta-World observation as `observation.environment_state`.
     full_state: bool = False
-    # Store `observation.image` as an MP4 video feature instead of PNG images inside the parquet files.
-    video: bool = False
     # Keep episodes in which the expert did not succeed (they are counted as failed either way).
     keep_failed: bool = False
     # Stop an episode after this many steps (default: the env's own limit, 500).
@@ -130,9 +131,7 @@ class MetaworldRecordConfig:
             raise ConfigError(f"--num_workers must be >= 0, got {self.num_workers}.")
         if self.post_success_steps < 0:
             raise ConfigError(f"--post_success_steps must be >= 0, got {self.post_success_steps}.")
-        if self.repo_id is None:
-            self.repo_id = "local/metaworld_" + self.env.task.replace(" ", "").replace(",", "_")
-        self.root = HF_LEROBOT_HOME / self.repo_id if self.root is None else Path(self.root)
+        self.dataset.resolve("local/metaworld_" + self.env.task.replace(" ", "").replace(",", "_"))
 
     @property
     def with_camera(self) -> bool:
@@ -159,7 +158,7 @@ def dataset_features(cfg: MetaworldRecordConfig) -> dict[str, dict]:
     }
     if cfg.with_camera:
         features[OBS_IMAGE] = {
-            "dtype": "video" if cfg.video else "image",
+            "dtype": "video" if cfg.dataset.video else "image",
             "shape": (cfg.image_size, cfg.image_size, 3),
             "names": ["height", "width", "channels"],
         }
@@ -249,8 +248,8 @@ def expert_episodes(jobs: list[tuple[str, int, MetaworldRecordConfig]], num_work
 @parser.wrap()
 def record(cfg: MetaworldRecordConfig) -> list[GroupSummary]:
     tasks = resolve_tasks(cfg.env.task)
-    spec = DatasetSpec(repo_id=cfg.repo_id, root=cfg.root, fps=FPS, features=dataset_features(cfg),
-                       robot_type=ROBOT_TYPE, use_videos=cfg.video and cfg.with_camera)
+    spec = DatasetSpec(repo_id=cfg.dataset.repo_id, root=cfg.dataset.root, fps=FPS, features=dataset_features(cfg),
+                       robot_type=ROBOT_TYPE, use_videos=cfg.dataset.video and cfg.with_camera)
     writer = DatasetWriter(
         "lerobot-hyper-record", spec, flag_settings(cfg), cfg.resume, cfg.keep_failed,
         title="Meta-World expert demos", nothing_recorded="The expert failed all {failed} episode(s) (check "
@@ -278,6 +277,7 @@ def main():
     init_logging()
     disable_progress_bar()  # one bar per saved episode otherwise; the recorder shows its own
     _worker_init()
+    accept_deprecated_flags(DEPRECATED_DATASET_FLAGS, "lerobot-hyper-record")
     exit_on_interrupt(record)
 
 

@@ -62,7 +62,7 @@ def train_task(demos: FeaturisedDemos, featurizer: ZooFeaturizer, instruction: s
         if not torch.isfinite(loss):
             raise FloatingPointError(
                 f"Behaviour cloning of {instruction!r} (seeds {seeds}): the loss is {loss.item()} at step {step}; "
-                "the demos are finite, so lower --lr."
+                "the demos are finite, so lower --optimizer.lr."
             )
         optimizer.zero_grad()
         loss.backward()

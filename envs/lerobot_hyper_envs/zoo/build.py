@@ -33,7 +33,7 @@ import dataclasses
 import json
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot.configs import parser
@@ -43,6 +43,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
 from lerobot.utils.utils import init_logging
 
+from lerobot_hyper.deprecated_flags import accept_deprecated_flags
 from lerobot_hyper.errors import ConfigError
 from lerobot_hyper_envs.cheetah_vel import CheetahVelEnvConfig
 from lerobot_hyper_envs.cheetah_vel.tasks import TASK_PARAMETER_PATTERN
@@ -70,6 +71,15 @@ DEFAULT_SCHEDULES = {"bc": (5_000, 2_500, 250), "sac": (550_000, 150_000, 500)}
 WARM_START_NAME = "warm_start"
 # Settings that do not change what the build writes; a resumed build may differ in them.
 NOT_BUILD_SETTINGS = ("resume", "push_to_hub", "repo_id", "output_dir")
+# The previous release's flags, accepted until the next one (and read in the build.json of its builds).
+DEPRECATED_FLAGS = {"--lr": "--optimizer.lr"}
+
+
+@dataclass
+class BehaviourCloningOptimizerConfig:
+    """bc: Adam over each task's policies (torch's defaults otherwise)."""
+
+    lr: float = 1e-3
 
 
 @dataclass
@@ -97,7 +107,7 @@ class ZooBuildConfig:
     seed: int = 0
     # bc optimiser
     batch_size: int = 256
-    lr: float = 1e-3
+    optimizer: BehaviourCloningOptimizerConfig = field(default_factory=BehaviourCloningOptimizerConfig)
     # sac (stable-baselines3 defaults otherwise)
     sac_learning_starts: int = 10_000
     sac_batch_size: int = 256
@@ -183,7 +193,7 @@ def _writer(cfg: ZooBuildConfig, architecture: ZooArchitecture, featurizer: ZooF
         cfg.output_dir, architecture, featurizer.input_mean, featurizer.input_std, tasks, cfg.build_settings(),
         cfg.resume, rollout_features=recorder.features if recorder else None,
         fps=cfg.env.fps if recorder else None, post_success_steps=cfg.post_success_steps if recorder else 0,
-        **kwargs,
+        deprecated_flags=DEPRECATED_FLAGS, **kwargs,
     )
 
 
@@ -229,7 +239,7 @@ def build_bc(cfg: ZooBuildConfig) -> ZooWriter:
             part = writer.start_task(task)
             env_task = env_task_for(cfg.env, instruction) if recorder else None
             for step, weights in train_task(demos, featurizer, instruction, cfg.seeds, cfg.steps, cfg.batch_size,
-                                            cfg.lr, cfg.checkpoint_steps):
+                                            cfg.optimizer.lr, cfg.checkpoint_steps):
                 measured = evaluator.measure(instruction, weights) if evaluator else unmeasured
                 for k, (seed, measurement) in enumerate(zip(cfg.seeds, measured, strict=True)):
                     own = [w[k : k + 1] for w in weights]
@@ -337,6 +347,7 @@ def build_zoo(cfg: ZooBuildConfig) -> ZooWriter:
 
 def main():
     init_logging()
+    accept_deprecated_flags(DEPRECATED_FLAGS, "lerobot-hyper-zoo")
     build_zoo()
 
 

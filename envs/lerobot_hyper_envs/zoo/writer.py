@@ -18,6 +18,7 @@ import json
 import logging
 import re
 import shutil
+from collections.abc import Mapping
 from pathlib import Path
 
 import torch
@@ -27,6 +28,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from safetensors.torch import load_file, save_file
 from torch import Tensor
 
+from lerobot_hyper.deprecated_flags import renamed_settings
 from lerobot_hyper.files import atomic_path, write_text_atomically
 from lerobot_hyper.target_mlp import GeneratedWeights, check_weights_match
 from lerobot_policy_hyper.gen_hyprl.zoo.format import (
@@ -74,8 +76,11 @@ class ZooWriter:
     def __init__(self, root: Path, architecture: ZooArchitecture, input_mean: Tensor, input_std: Tensor,
                  tasks: list[str], build_config: dict, resume: bool, task_parameter_pattern: str | None = None,
                  rollout_features: dict | None = None, fps: int | None = None, post_success_steps: int = 0,
-                 kept_folders: tuple[str, ...] = ()):
+                 kept_folders: tuple[str, ...] = (), deprecated_flags: Mapping[str, str] | None = None):
+        """`deprecated_flags`: {old flag: new flag} of the build's CLI; a resumed build.json written under the old
+        names is read under the new ones."""
         self.root = Path(root)
+        self.deprecated_flags = deprecated_flags or {}
         if input_mean.shape != (architecture.dims[0],) or input_std.shape != (architecture.dims[0],):
             raise ZooArchitectureError(
                 f"Input normalisation of shape {tuple(input_mean.shape)} does not fit dims[0]={architecture.dims[0]}."
@@ -135,7 +140,8 @@ class ZooWriter:
         if missing:
             raise ZooResumeError(f"--resume=true: {self.root} holds no zoo build to resume (no {', '.join(missing)}); "
                                  "start a build there without --resume.")
-        saved, wanted = _flat(json.loads((self.root / BUILD_NAME).read_text())), _flat(build_config)
+        saved = renamed_settings(_flat(json.loads((self.root / BUILD_NAME).read_text())), self.deprecated_flags)
+        wanted = _flat(build_config)
         changed = sorted(k for k in set(saved) | set(wanted) if saved.get(k) != wanted.get(k))
         if changed:
             details = "; ".join(f"{k}: {saved.get(k)!r} -> {wanted.get(k)!r}" for k in changed)

@@ -12,7 +12,7 @@ the command again to start over. A non-finite loss or tuned weight stops it the 
 
     lerobot-hyper-adapt --policy.path=outputs/train/detach/checkpoints/last/pretrained_model \
         --dataset.repo_id=local/new_task --dataset.root=data/new_task --dataset.episodes='[0,1,2]' \
-        --steps=1000 --output_dir=outputs/adapt/new_task
+        --steps=1000 --optimizer.lr=3e-4 --output_dir=outputs/adapt/new_task
 """
 
 import json
@@ -34,6 +34,7 @@ from lerobot.utils.random_utils import set_seed
 from tqdm import tqdm
 
 import lerobot_policy_hyper  # noqa: F401  (registers the policy types when run outside LeRobot's CLIs)
+from lerobot_hyper.deprecated_flags import accept_deprecated_flags
 from lerobot_hyper.errors import ConfigError
 from lerobot_hyper.finite import check_finite_loss
 from lerobot_hyper.interrupts import exit_on_interrupt, signals_deferred, stop_now
@@ -45,11 +46,22 @@ from .modeling_detach import DetachPolicy, action_loss
 
 PRETRAINED_MODEL_DIR = "pretrained_model"
 INITIAL_WEIGHTS = ("generated", "scratch")
+# The previous release's flags, accepted until the next one.
+DEPRECATED_FLAGS = {"--lr": "--optimizer.lr", "--device": "--policy.device"}
 
 
 @dataclass
 class PolicyPathConfig:
     path: str  # a detach checkpoint directory (…/pretrained_model) or a Hub repo id
+    # Where the policy runs (default: the checkpoint's own device, as lerobot-train's --policy.device).
+    device: str | None = None
+
+
+@dataclass
+class AdaptOptimizerConfig:
+    """Adam over the tuned target weights (torch's defaults otherwise)."""
+
+    lr: float = 3e-4
 
 
 @dataclass
@@ -59,9 +71,9 @@ class AdaptConfig:
     output_dir: Path
     # The instruction to adapt to. Default: the dataset's task, if it has exactly one.
     instruction: str | None = None
+    optimizer: AdaptOptimizerConfig = field(default_factory=AdaptOptimizerConfig)
     steps: int = 1000
     batch_size: int = 32
-    lr: float = 3e-4
     # "generated": start from the hypernetwork's weights for the instruction (the paper's Algorithm 2; for the
     # monolithic baseline, its shared weights); "scratch": from a fresh default initialisation (the from-scratch
     # baseline of the paper's Table 3).
@@ -69,7 +81,6 @@ class AdaptConfig:
     seed: int = 1000
     num_workers: int = 0
     log_freq: int = 100
-    device: str | None = None
     extra: dict = field(default_factory=dict)  # free-form notes written to adapt_config.json
 
     def __post_init__(self):
@@ -80,8 +91,8 @@ class AdaptConfig:
         for name in ("steps", "batch_size", "log_freq"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name}={getattr(self, name)} must be >= 1.")
-        if not self.lr > 0:
-            raise ConfigError(f"--lr={self.lr} must be > 0.")
+        if not self.optimizer.lr > 0:
+            raise ConfigError(f"--optimizer.lr={self.optimizer.lr} must be > 0.")
         if self.num_workers < 0:
             raise ConfigError(f"--num_workers={self.num_workers} must be >= 0.")
 
@@ -118,7 +129,7 @@ def adapt(cfg: AdaptConfig) -> Path:
     out_dir = Path(cfg.output_dir)
     _check_output_dir(out_dir)
     set_seed(cfg.seed)
-    policy = load_detach_policy(cfg.policy.path, cfg.device)
+    policy = load_detach_policy(cfg.policy.path, cfg.policy.device)
     preprocessor, postprocessor = make_pre_post_processors(policy.config, pretrained_path=cfg.policy.path)
     meta = LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision)
     check_dataset_features(policy.config, meta, "detach")
@@ -140,7 +151,7 @@ def adapt(cfg: AdaptConfig) -> Path:
         with torch.no_grad():
             initial = policy.generate_weights([instruction])
     weights = [torch.nn.Parameter(w.clone()) for w in initial]
-    optimizer = torch.optim.Adam(weights, lr=cfg.lr)
+    optimizer = torch.optim.Adam(weights, lr=cfg.optimizer.lr)
 
     def loss_on(batch: dict) -> torch.Tensor:
         batch = preprocessor(batch)
@@ -204,6 +215,7 @@ def adapt_cli(cfg: AdaptConfig) -> Path:
 
 def main() -> None:
     logging.basicConfig(level=logging.INFO)
+    accept_deprecated_flags(DEPRECATED_FLAGS, "lerobot-hyper-adapt")
     exit_on_interrupt(adapt_cli)
 
 
