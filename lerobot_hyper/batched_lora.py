@@ -22,6 +22,8 @@ from functools import partial, wraps
 import torch
 from torch import Tensor, nn
 
+from lerobot_hyper.grouped_rows import RowGroups
+
 
 @dataclass(frozen=True)
 class LoRATarget:
@@ -75,25 +77,6 @@ def find_lora_targets(model: nn.Module, pattern: str, field_name: str = "lora_ta
     return targets
 
 
-@dataclass
-class RowGroups:
-    """Rows of a batch sorted by adapter and scattered into equal-size blocks, one block per adapter."""
-
-    order: Tensor  # (n,) rows sorted by adapter
-    adapter: Tensor  # (n,) adapter of each sorted row
-    slot: Tensor  # (n,) position of each sorted row inside its adapter's block
-    block_size: int
-
-    @classmethod
-    def build(cls, index: Tensor, num_adapters: int) -> "RowGroups":
-        counts = torch.bincount(index, minlength=num_adapters)
-        order = torch.argsort(index, stable=True)
-        adapter = index[order]
-        starts = torch.cumsum(counts, 0) - counts
-        slot = torch.arange(index.shape[0], device=index.device) - starts[adapter]
-        return cls(order, adapter, slot, int(counts.max()))
-
-
 def masked_low_rank(x: Tensor, down: Tensor, up: Tensor, index: Tensor, batch_axis: int) -> Tensor:
     """up[a_k] @ down[a_k] @ x_k for the rows k along `batch_axis` of x (..., in); down (U, r, in), up (U, out, r).
 
@@ -112,18 +95,15 @@ def masked_low_rank(x: Tensor, down: Tensor, up: Tensor, index: Tensor, batch_ax
 def grouped_low_rank(x: Tensor, down: Tensor, up: Tensor, groups: RowGroups) -> Tensor:
     """up[a_k] @ down[a_k] @ x[k] for x (n, T, in), down (U, r, in), up (U, out, r), rows grouped by adapter.
 
-    Rows are gathered into (U, block, T, in) so that both products are one batched matmul each: the cost is that of
-    U rank-r layers over the batch (no per-sample weight copies), plus moving the rows in and out of the blocks.
+    Rows are scattered into (U, block, T, in) (`RowGroups`) so that both products are one batched matmul each: the
+    cost is that of U rank-r layers over the batch (no per-sample weight copies), plus moving the rows in and out of
+    the blocks.
     """
-    n, steps, in_features = x.shape
+    _, steps, in_features = x.shape
     count = down.shape[0]
-    blocks = x.new_zeros(count, groups.block_size, steps, in_features)
-    blocks[groups.adapter, groups.slot] = x[groups.order]
-    hidden = torch.bmm(blocks.view(count, -1, in_features), down.transpose(1, 2))
+    hidden = torch.bmm(groups.scatter(x).view(count, -1, in_features), down.transpose(1, 2))
     out_blocks = torch.bmm(hidden, up.transpose(1, 2)).view(count, groups.block_size, steps, up.shape[1])
-    out = x.new_empty(n, steps, up.shape[1])
-    out[groups.order] = out_blocks[groups.adapter, groups.slot]
-    return out
+    return groups.gather(out_blocks)
 
 
 # The masked form is used while its extra work, U * r * (in + out) per row, is at most this share of the base

@@ -12,6 +12,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from lerobot_hyper.grouped_rows import RowGroups
+
 ACTIVATIONS = {"relu": F.relu, "gelu": F.gelu, "tanh": torch.tanh, "silu": F.silu}
 
 
@@ -58,25 +60,16 @@ def kaiming_rows(shape: MLPShape, count: int = 1, generator: torch.Generator | N
     return rows
 
 
-def grouped_linear(x: Tensor, weight: Tensor, bias: Tensor, group: Tensor | None) -> Tensor:
-    """y[k] = weight[group[k]] @ x[k] + bias[group[k]] for x (B, in), weight (U, out, in), bias (U, out).
+def grouped_linear(x: Tensor, weight: Tensor, bias: Tensor, groups: RowGroups | None) -> Tensor:
+    """y[k] = weight[g_k] @ x[k] + bias[g_k] for x (B, in), weight (U, out, in), bias (U, out), where g_k is the set
+    of sample k in `groups` (None: the single set, U = 1).
 
-    Samples are scattered into a (U, max_group_size, in) block and multiplied with one batched matmul, so the cost
+    Samples are scattered into one block per set (`RowGroups`) and multiplied with one batched matmul, so the cost
     is that of U dense layers, not of B per-sample weight copies.
     """
-    if weight.shape[0] == 1 or group is None:
+    if groups is None:
         return F.linear(x, weight[0], bias[0])
-    counts = torch.bincount(group, minlength=weight.shape[0])
-    order = torch.argsort(group, stable=True)
-    sorted_group = group[order]
-    starts = torch.cumsum(counts, 0) - counts
-    slot = torch.arange(x.shape[0], device=x.device) - starts[sorted_group]
-    blocks = x.new_zeros(weight.shape[0], int(counts.max()), x.shape[1])
-    blocks[sorted_group, slot] = x[order]
-    out_blocks = torch.baddbmm(bias.unsqueeze(1), blocks, weight.transpose(1, 2))
-    out = torch.empty(x.shape[0], weight.shape[1], dtype=out_blocks.dtype, device=x.device)
-    out[order] = out_blocks[sorted_group, slot]
-    return out
+    return groups.gather(torch.baddbmm(bias.unsqueeze(1), groups.scatter(x), weight.transpose(1, 2)))
 
 
 def run_target_mlp(
@@ -84,9 +77,12 @@ def run_target_mlp(
 ) -> Tensor:
     """Apply the generated MLP: sample k of x (B, in) uses weight set group[k] (None: the single set)."""
     act = ACTIVATIONS[activation]
+    num_sets = weights[0].shape[0]
+    # The samples' grouping is the same in every layer: built once per call.
+    groups = None if group is None or num_sets == 1 else RowGroups.build(group, num_sets)
     for i, layer_rows in enumerate(weights):
         weight, bias = split_rows(layer_rows)
-        x = grouped_linear(x, weight, bias, group)
+        x = grouped_linear(x, weight, bias, groups)
         if i < len(weights) - 1:
             x = act(x)
     return x

@@ -15,6 +15,7 @@ from lerobot_hyper.checkpoints import CheckpointMismatchError, load_weights_stri
 from lerobot_hyper.deprecated_flags import rename_deprecated_flags, renamed_settings
 from lerobot_hyper.errors import ConfigError
 from lerobot_hyper.finite import NonFiniteError, check_finite, check_finite_loss
+from lerobot_hyper.grouped_rows import RowGroups
 from lerobot_hyper.hub import local_snapshot
 from lerobot_hyper.images import resize_images, resize_uint8_hwc
 from lerobot_hyper.instruction_cache import GeneratedCache, TextFeatureCache, unique_instructions
@@ -34,7 +35,7 @@ def test_grouped_linear_matches_a_per_sample_loop_for_uneven_groups():
     weight, bias = torch.randn(4, 5, 7, generator=g), torch.randn(4, 5, generator=g)
     group = torch.tensor([3, 0, 0, 2, 3, 3, 3, 0, 2, 1, 3])
     expected = torch.stack([weight[k] @ x[i] + bias[k] for i, k in enumerate(group.tolist())])
-    torch.testing.assert_close(grouped_linear(x, weight, bias, group), expected)
+    torch.testing.assert_close(grouped_linear(x, weight, bias, RowGroups.build(group, 4)), expected)
 
 
 def test_grouped_linear_gradients_match_the_loop():
@@ -43,11 +44,31 @@ def test_grouped_linear_gradients_match_the_loop():
     bias = torch.zeros(3, 4, requires_grad=True)
     x = torch.randn(9, 6, generator=g)
     group = torch.tensor([0, 1, 2, 0, 1, 2, 2, 2, 0])
-    grouped_linear(x, weight, bias, group).square().sum().backward()
+    grouped_linear(x, weight, bias, RowGroups.build(group, 3)).square().sum().backward()
     grouped_grad = weight.grad.clone()
     weight.grad = None
     torch.stack([weight[k] @ x[i] + bias[k] for i, k in enumerate(group.tolist())]).square().sum().backward()
     torch.testing.assert_close(grouped_grad, weight.grad)
+
+
+def test_row_groups_give_each_row_its_own_weights_as_a_per_sample_loop():
+    g = torch.Generator().manual_seed(2)
+    # Uneven sets in another order than the rows, set 3 without rows; each row a short sequence (LoRA's layout).
+    index = torch.tensor([2, 0, 2, 2, 1, 0, 2])
+    rows = torch.randn(7, 3, 5, generator=g)
+    weights = torch.randn(4, 5, 6, generator=g)
+    groups = RowGroups.build(index, 4)
+    blocks = groups.scatter(rows)
+    assert blocks.shape == (4, 4, 3, 5)  # the largest set has 4 rows
+    for k, (i, row) in enumerate(zip(index.tolist(), rows, strict=True)):
+        slot = int((index[:k] == i).sum())  # rows of one set keep their order
+        torch.testing.assert_close(blocks[i, slot], row, rtol=0, atol=0)
+    assert blocks[1, 1:].abs().sum() == 0 and blocks[3].abs().sum() == 0  # padding and the empty set are zero
+    torch.testing.assert_close(groups.gather(blocks), rows, rtol=0, atol=0)
+
+    products = torch.bmm(blocks.view(4, -1, 5), weights).view(4, 4, 3, 6)
+    expected = torch.stack([row @ weights[i] for i, row in zip(index.tolist(), rows, strict=True)])
+    torch.testing.assert_close(groups.gather(products), expected)
 
 
 def test_target_mlp_shapes_and_parameter_count():
