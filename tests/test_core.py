@@ -12,7 +12,10 @@ from safetensors.torch import save_model
 from torch import nn
 
 from lerobot_hyper.checkpoints import CheckpointMismatchError, load_weights_strictly
+from lerobot_hyper.deprecated_flags import rename_deprecated_flags, renamed_settings
+from lerobot_hyper.errors import ConfigError
 from lerobot_hyper.finite import NonFiniteError, check_finite, check_finite_loss
+from lerobot_hyper.grouped_rows import RowGroups
 from lerobot_hyper.hub import local_snapshot
 from lerobot_hyper.images import resize_images, resize_uint8_hwc
 from lerobot_hyper.instruction_cache import GeneratedCache, TextFeatureCache, unique_instructions
@@ -32,7 +35,7 @@ def test_grouped_linear_matches_a_per_sample_loop_for_uneven_groups():
     weight, bias = torch.randn(4, 5, 7, generator=g), torch.randn(4, 5, generator=g)
     group = torch.tensor([3, 0, 0, 2, 3, 3, 3, 0, 2, 1, 3])
     expected = torch.stack([weight[k] @ x[i] + bias[k] for i, k in enumerate(group.tolist())])
-    torch.testing.assert_close(grouped_linear(x, weight, bias, group), expected)
+    torch.testing.assert_close(grouped_linear(x, weight, bias, RowGroups.build(group, 4)), expected)
 
 
 def test_grouped_linear_gradients_match_the_loop():
@@ -41,11 +44,31 @@ def test_grouped_linear_gradients_match_the_loop():
     bias = torch.zeros(3, 4, requires_grad=True)
     x = torch.randn(9, 6, generator=g)
     group = torch.tensor([0, 1, 2, 0, 1, 2, 2, 2, 0])
-    grouped_linear(x, weight, bias, group).square().sum().backward()
+    grouped_linear(x, weight, bias, RowGroups.build(group, 3)).square().sum().backward()
     grouped_grad = weight.grad.clone()
     weight.grad = None
     torch.stack([weight[k] @ x[i] + bias[k] for i, k in enumerate(group.tolist())]).square().sum().backward()
     torch.testing.assert_close(grouped_grad, weight.grad)
+
+
+def test_row_groups_give_each_row_its_own_weights_as_a_per_sample_loop():
+    g = torch.Generator().manual_seed(2)
+    # Uneven sets in another order than the rows, set 3 without rows; each row a short sequence (LoRA's layout).
+    index = torch.tensor([2, 0, 2, 2, 1, 0, 2])
+    rows = torch.randn(7, 3, 5, generator=g)
+    weights = torch.randn(4, 5, 6, generator=g)
+    groups = RowGroups.build(index, 4)
+    blocks = groups.scatter(rows)
+    assert blocks.shape == (4, 4, 3, 5)  # the largest set has 4 rows
+    for k, (i, row) in enumerate(zip(index.tolist(), rows, strict=True)):
+        slot = int((index[:k] == i).sum())  # rows of one set keep their order
+        torch.testing.assert_close(blocks[i, slot], row, rtol=0, atol=0)
+    assert blocks[1, 1:].abs().sum() == 0 and blocks[3].abs().sum() == 0  # padding and the empty set are zero
+    torch.testing.assert_close(groups.gather(blocks), rows, rtol=0, atol=0)
+
+    products = torch.bmm(blocks.view(4, -1, 5), weights).view(4, 4, 3, 6)
+    expected = torch.stack([row @ weights[i] for i, row in zip(index.tolist(), rows, strict=True)])
+    torch.testing.assert_close(groups.gather(products), expected)
 
 
 def test_target_mlp_shapes_and_parameter_count():
@@ -223,3 +246,27 @@ def test_batch_norm_folded_into_convolutions_at_inference_gives_the_same_feature
         reference = encoder.backbones[0](batch["observation.image"].contiguous(memory_format=encoder._memory_format))
         torch.testing.assert_close(encoder(batch), reference, rtol=1e-4, atol=1e-4)
     assert fold_batch_norm(ObservationEncoder(features, 32, "resnet18", None, True).backbones[0]) is None
+
+
+def test_deprecated_flags_are_renamed_in_both_forms_with_one_line_each(capsys):
+    renamed = {"--root": "--dataset.root", "--lr": "--optimizer.lr"}
+    argv = ["--root=/tmp/x", "--lr", "3e-4", "--source.root=/s", "--rooted=1", "--steps=2"]
+    assert rename_deprecated_flags(argv, renamed, "tool") == [
+        "--dataset.root=/tmp/x", "--optimizer.lr", "3e-4", "--source.root=/s", "--rooted=1", "--steps=2",
+    ]
+    assert capsys.readouterr().err.splitlines() == [
+        "tool: --root is deprecated and will be removed in the next release; use --dataset.root.",
+        "tool: --lr is deprecated and will be removed in the next release; use --optimizer.lr.",
+    ]
+    unrelated = ["--dataset.root=/tmp/x", "--steps", "2"]
+    assert rename_deprecated_flags(unrelated, renamed, "tool") == unrelated
+    assert capsys.readouterr().err == ""
+    with pytest.raises(ConfigError, match="--root is the deprecated name of --dataset.root; pass --dataset.root only"):
+        rename_deprecated_flags(["--root=/a", "--dataset.root", "/b"], renamed, "tool")
+
+
+def test_settings_of_the_previous_release_are_read_under_the_new_names():
+    renamed = {"--repo_id": "--dataset.repo_id", "--lr": "--optimizer.lr"}
+    old = {"repo_id": "local/x", "lr": 0.001, "env.task": "reach-v3"}
+    new = {"dataset.repo_id": "local/x", "optimizer.lr": 0.001, "env.task": "reach-v3"}
+    assert renamed_settings(old, renamed) == new
