@@ -1,17 +1,20 @@
-"""Hyper-LoRA and MT-LoRA overhead against the frozen base policy they adapt (LeRobot's default-size ACT), one run.
+"""Hyper-LoRA and MT-LoRA overhead against the frozen base policy they adapt (LeRobot's default-size ACT), one
+run.
 
-- forward: the training forward (`policy.forward(batch)`, autograd on) at batch 32 with 8 distinct instructions;
+- forward: the training forward (`policy.forward(batch)`, autograd on) at batch 32 with 8 distinct
+instructions;
   Hyper-LoRA generates its adapters once per distinct instruction inside it (goal: <= 1.25x the frozen base);
-- select_action: latency at batch 1 with the action queue emptied before each call, so every call predicts a chunk
+- select_action: latency at batch 1 with the action queue emptied before each call, so every call predicts a
+chunk
   (Hyper-LoRA's adapters come from its per-instruction cache, as during an episode);
 - adapter generation: Hyper-LoRA's one-off cost for a new instruction;
 - trainable parameter counts.
 
-Timing: candidates run interleaved (round-robin, `common.time_round_robin`) after a warm-up; on a shared machine
-other processes only ever add time, so ratios use the fastest of the repeats (medians are saved too).
+Timing: candidates run interleaved (round-robin, `common.time_round_robin`) after a warm-up; on a shared
+machine other processes only ever add time, so ratios use the fastest of the repeats (medians are saved too).
 
-Two bases: "act" (one 128 px camera + state: the ResNet-18 backbone dominates) and "act_state" (environment state
-only: the transformer, i.e. the adapted part, dominates; the worst case for the overhead).
+Two bases: "act" (one 128 px camera + state: the ResNet-18 backbone dominates) and "act_state" (environment
+state only: the transformer, i.e. the adapted part, dominates; the worst case for the overhead).
 
     python bench/bench_hyper_lora.py
 """
@@ -41,8 +44,14 @@ from lerobot_policy_hyper.mt_lora.configuration_mt_lora import MtLoraConfig
 from lerobot_policy_hyper.mt_lora.modeling_mt_lora import MtLoraPolicy
 
 TASKS = [
-    "Reach a goal position", "Push the puck to a goal", "Pick and place a puck to a goal", "Open a door",
-    "Open a drawer", "Close a drawer", "Press a button from the top", "Insert a peg sideways",
+    "Reach a goal position",
+    "Push the puck to a goal",
+    "Pick and place a puck to a goal",
+    "Open a door",
+    "Open a drawer",
+    "Close a drawer",
+    "Press a button from the top",
+    "Insert a peg sideways",
 ]
 FORWARD_GOAL = 1.25
 ENV_STATE_DIM = 39
@@ -69,8 +78,12 @@ def make_batch(variant: str, batch_size: int, image_size: int, tasks: list[str],
 def build(variant: str, args, directory: Path) -> dict[str, torch.nn.Module]:
     inputs, outputs = base_features(variant, args.image_size)
     config = ACTConfig(
-        pretrained_backbone_weights=None, chunk_size=args.chunk_size, n_action_steps=1, device="cpu",
-        input_features=inputs, output_features=outputs,
+        pretrained_backbone_weights=None,
+        chunk_size=args.chunk_size,
+        n_action_steps=1,
+        device="cpu",
+        input_features=inputs,
+        output_features=outputs,
     )
     ACTPolicy(config).save_pretrained(directory)
     return {
@@ -100,8 +113,12 @@ def bench_variant(variant: str, args, directory: Path) -> dict:
     tasks = TASKS[: args.instructions]
     batch = make_batch(variant, args.batch_size, args.image_size, tasks, args.chunk_size)
     one = make_batch(variant, 1, args.image_size, tasks[:1], args.chunk_size)
-    forward = time_round_robin({n: forward_call(p, batch) for n, p in policies.items()}, args.repeats, warmup=1)
-    latency = time_round_robin({n: stateless_select(p, one) for n, p in policies.items()}, args.repeats * 4, warmup=3)
+    forward = time_round_robin(
+        {n: forward_call(p, batch) for n, p in policies.items()}, args.repeats, warmup=1
+    )
+    latency = time_round_robin(
+        {n: stateless_select(p, one) for n, p in policies.items()}, args.repeats * 4, warmup=3
+    )
     hyper_lora = policies["hyper_lora"]
     with torch.no_grad():
         generation = time_round_robin(
@@ -124,7 +141,9 @@ def bench_variant(variant: str, args, directory: Path) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--variants", nargs="+", default=["act", "act_state"], choices=["act", "act_state"])
     parser.add_argument("--batch_size", type=int, default=32)
     parser.add_argument("--instructions", type=int, default=8)
@@ -140,16 +159,29 @@ def main() -> None:
             row = bench_variant(variant, args, Path(directory))
         results["variants"][variant] = row
         counts = row["parameters"]
-        print(f"\n== base {variant}: {counts['base_total']:,} parameters, {row['adapted_layers']} adapted layers; "
-              f"trainable: hyper_lora {counts['hyper_lora_trainable']:,}, mt_lora {counts['mt_lora_trainable']:,}")
-        print(f"{'':12}{'forward (s)':>12}{'median':>9}{'ratio':>8}{'select_action (ms)':>21}{'median':>9}{'ratio':>8}")
+        print(
+            f"\n== base {variant}: {counts['base_total']:,} parameters, {row['adapted_layers']} adapted "
+            "layers; "
+            f"trainable: hyper_lora {counts['hyper_lora_trainable']:,}, mt_lora "
+            f"{counts['mt_lora_trainable']:,}"
+        )
+        print(
+            f"{'':12}{'forward (s)':>12}{'median':>9}{'ratio':>8}"
+            f"{'select_action (ms)':>21}{'median':>9}{'ratio':>8}"
+        )
         for name in ("base", "hyper_lora", "mt_lora"):
             forward, latency = row["forward_s"][name], row["select_action_s"][name]
-            print(f"{name:12}{forward['min']:12.3f}{forward['median']:9.3f}{row['forward_ratio'][name]:7.2f}x"
-                  f"{1e3 * latency['min']:21.1f}{1e3 * latency['median']:9.1f}{row['select_action_ratio'][name]:7.2f}x")
-        print(f"hyper_lora adapter generation for a new instruction: {row['adapter_generation_ms']:.1f} ms; "
-              f"forward goal (<= {FORWARD_GOAL}x base at batch {args.batch_size}, {args.instructions} instructions): "
-              f"{'met' if row['forward_goal_met'] else 'NOT met'}")
+            print(
+                f"{name:12}{forward['min']:12.3f}{forward['median']:9.3f}{row['forward_ratio'][name]:7.2f}x"
+                f"{1e3 * latency['min']:21.1f}{1e3 * latency['median']:9.1f}"
+                f"{row['select_action_ratio'][name]:7.2f}x"
+            )
+        print(
+            f"hyper_lora adapter generation for a new instruction: {row['adapter_generation_ms']:.1f} ms; "
+            f"forward goal (<= {FORWARD_GOAL}x base at batch {args.batch_size}, {args.instructions} "
+            "instructions): "
+            f"{'met' if row['forward_goal_met'] else 'NOT met'}"
+        )
     write_results("hyper_lora", command_line("bench_hyper_lora.py"), results)
 
 

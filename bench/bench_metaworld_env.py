@@ -1,15 +1,17 @@
 """Episodes per minute of `--env.type=mw_multitask` against LeRobot's own `--env.type=metaworld` (one run).
 
-Both envs are evaluated by LeRobot's own `eval_policy` (what `lerobot-eval` runs per task) with the same policy,
-Meta-World's scripted expert, acting on each sub-env's state, and the same seeds, task list and batch size.
-LeRobot's env renders 480x480 frames at Meta-World's default quality; `mw_multitask` renders what a 128 px policy
-needs (defaults: 256 px render resized to 128, no multisampling, 1024 shadow map). Each measurement runs in a
-fresh process (MuJoCo draws into whichever GL context is current, so the two envs must not share a process), and
-the variants alternate round by round so machine load hits all alike. As lerobot-eval does, videos are recorded of
-up to 10 episodes per task: LeRobot's env renders every video frame a second time, `mw_multitask` hands over the
-frame it observed. The run also times the rollouts alone (no videos), as after a task's first 10 episodes.
+Both envs are evaluated by LeRobot's own `eval_policy` (what `lerobot-eval` runs per task) with the same
+policy, Meta-World's scripted expert, acting on each sub-env's state, and the same seeds, task list and batch
+size. LeRobot's env renders 480x480 frames at Meta-World's default quality; `mw_multitask` renders what a 128
+px policy needs (defaults: 256 px render resized to 128, no multisampling, 1024 shadow map). Each measurement
+runs in a fresh process (MuJoCo draws into whichever GL context is current, so the two envs must not share a
+process), and the variants alternate round by round so machine load hits all alike. As lerobot-eval does,
+videos are recorded of up to 10 episodes per task: LeRobot's env renders every video frame a second time,
+`mw_multitask` hands over the frame it observed. The run also times the rollouts alone (no videos), as after a
+task's first 10 episodes.
 
-    python bench/bench_metaworld_env.py                  # 2 tasks x 3 episodes, batch 3, 2 rounds, both video modes
+    python bench/bench_metaworld_env.py                  # 2 tasks x 3 episodes, batch 3, 2 rounds, both video
+    modes
     python bench/bench_metaworld_env.py --videos 0       # the rollouts alone
     python bench/bench_metaworld_env.py --tasks=MT10 --n_episodes=2 --batch_size=2 --rounds=1
 """
@@ -41,8 +43,8 @@ VARIANTS = {
 def expert_policy_for(vec_env):
     """A LeRobot policy whose actions are Meta-World's scripted expert on each sub-env's simulator state.
 
-    Both envs keep the Meta-World simulator in `_env` and its expert in `expert_policy`, so this reads the state
-    the same way from either. Built per vector env, as it needs the env's sub-envs (SyncVectorEnv).
+    Both envs keep the Meta-World simulator in `_env` and its expert in `expert_policy`, so this reads the
+    state the same way from either. Built per vector env, as it needs the env's sub-envs (SyncVectorEnv).
     """
     from dataclasses import dataclass
 
@@ -88,7 +90,9 @@ def expert_policy_for(vec_env):
     return ExpertPolicy(ExpertConfig(device="cpu"))
 
 
-def run_worker(variant: str, tasks: str, n_episodes: int, batch_size: int, videos: int, videos_dir: Path) -> dict:
+def run_worker(
+    variant: str, tasks: str, n_episodes: int, batch_size: int, videos: int, videos_dir: Path
+) -> dict:
     """One evaluation of one variant in this process; returns its timings and successes."""
     from lerobot.envs import factory
     from lerobot.envs.configs import MetaworldEnv
@@ -101,15 +105,20 @@ def run_worker(variant: str, tasks: str, n_episodes: int, batch_size: int, video
     from lerobot_hyper_envs.metaworld.configuration import MetaworldMultitaskEnvConfig
 
     overrides = VARIANTS[variant]
-    env_cfg = MetaworldEnv(task=tasks) if overrides is None else MetaworldMultitaskEnvConfig(task=tasks, **overrides)
+    env_cfg = (
+        MetaworldEnv(task=tasks)
+        if overrides is None
+        else MetaworldMultitaskEnvConfig(task=tasks, **overrides)
+    )
     identity = PolicyProcessorPipeline(steps=[])
     identity_action = PolicyProcessorPipeline(
         steps=[], to_transition=policy_action_to_transition, to_output=transition_to_policy_action
     )
     set_seed(SEED)  # as lerobot-eval; LeRobot 0.4's env draws positions from NumPy's global RNG
     start = time.perf_counter()
-    # Looked up after the config is built: on LeRobot 0.4 building an mw_multitask config routes factory.make_env
-    # to it (lerobot_hyper_envs.make_env_routing); a name imported before would be LeRobot's unrouted function.
+    # Looked up after the config is built: on LeRobot 0.4 building an mw_multitask config routes
+    # factory.make_env to it (lerobot_hyper_envs.make_env_routing); a name imported before would be LeRobot's
+    # unrouted function.
     envs = factory.make_env(env_cfg, n_envs=batch_size)
     build_s = time.perf_counter() - start
     start = time.perf_counter()
@@ -118,8 +127,15 @@ def run_worker(variant: str, tasks: str, n_episodes: int, batch_size: int, video
         for group, task_envs in envs.items():
             for task_id, vec_env in task_envs.items():
                 info = eval_policy(
-                    vec_env, expert_policy_for(vec_env), identity, identity, identity, identity_action,
-                    n_episodes=n_episodes, start_seed=SEED, max_episodes_rendered=videos,
+                    vec_env,
+                    expert_policy_for(vec_env),
+                    identity,
+                    identity,
+                    identity,
+                    identity_action,
+                    n_episodes=n_episodes,
+                    start_seed=SEED,
+                    max_episodes_rendered=videos,
                     videos_dir=videos_dir / f"{variant}_{group}_{task_id}",
                 )
                 successes[f"{group}/{task_id}"] = [episode["success"] for episode in info["per_episode"]]
@@ -132,8 +148,14 @@ def run_worker(variant: str, tasks: str, n_episodes: int, batch_size: int, video
 
 def run_in_subprocess(variant: str, videos: int, args, videos_dir: Path) -> dict:
     command = [
-        sys.executable, __file__, f"--worker={variant}", f"--tasks={args.tasks}", f"--n_episodes={args.n_episodes}",
-        f"--batch_size={args.batch_size}", f"--videos={videos}", f"--videos_dir={videos_dir}",
+        sys.executable,
+        __file__,
+        f"--worker={variant}",
+        f"--tasks={args.tasks}",
+        f"--n_episodes={args.n_episodes}",
+        f"--batch_size={args.batch_size}",
+        f"--videos={videos}",
+        f"--videos_dir={videos_dir}",
     ]
     out = subprocess.run(command, check=True, capture_output=True, text=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -150,18 +172,27 @@ def summarise(runs: list[dict]) -> dict:
         "eval_s": [run["eval_s"] for run in runs],
         "build_s": [run["build_s"] for run in runs],
         "pc_success": 100 * sum(successes) / len(successes),
-        "successes_per_task": {task: [run["successes"][task] for run in runs] for task in runs[0]["successes"]},
+        "successes_per_task": {
+            task: [run["successes"][task] for run in runs] for task in runs[0]["successes"]
+        },
     }
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tasks", default=DEFAULT_TASKS, help="--env.task of both envs (task names, or splits)")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--tasks", default=DEFAULT_TASKS, help="--env.task of both envs (task names, or splits)"
+    )
     parser.add_argument("--n_episodes", type=int, default=3, help="episodes per task")
     parser.add_argument("--batch_size", type=int, default=3, help="sub-envs per task (--eval.batch_size)")
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument(
-        "--videos", type=int, nargs="+", default=[LEROBOT_EVAL_VIDEOS, 0],
+        "--videos",
+        type=int,
+        nargs="+",
+        default=[LEROBOT_EVAL_VIDEOS, 0],
         help="episodes per task recorded as videos: 10 as lerobot-eval does, 0 to time the rollouts alone",
     )
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
@@ -169,7 +200,9 @@ def main() -> None:
     parser.add_argument("--videos_dir", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        result = run_worker(args.worker, args.tasks, args.n_episodes, args.batch_size, args.videos[0], args.videos_dir)
+        result = run_worker(
+            args.worker, args.tasks, args.n_episodes, args.batch_size, args.videos[0], args.videos_dir
+        )
         print(json.dumps(result))
         return
 
@@ -181,8 +214,12 @@ def main() -> None:
             for videos, variant in runs:
                 run = run_in_subprocess(variant, videos, args, Path(videos_dir))
                 runs[videos, variant].append(run)
-                print(f"round {round_index + 1}/{args.rounds}, videos {videos}, {variant}: eval {run['eval_s']:.1f} s, "
-                      f"env build {run['build_s']:.1f} s", flush=True)
+                print(
+                    f"round {round_index + 1}/{args.rounds}, videos {videos}, {variant}: eval "
+                    f"{run['eval_s']:.1f} s, "
+                    f"env build {run['build_s']:.1f} s",
+                    flush=True,
+                )
     results = {}
     for videos in args.videos:
         summary = {variant: summarise(runs[videos, variant]) for variant in variants}
@@ -194,18 +231,30 @@ def main() -> None:
         results[f"videos_{videos}"] = summary
 
     print(f"\n{machine_info()}, load average {os.getloadavg()[0]:.1f}")
-    print(f"tasks={args.tasks}, {args.n_episodes} episodes per task, batch {args.batch_size}, {args.rounds} rounds, "
-          "policy: Meta-World scripted expert")
+    print(
+        f"tasks={args.tasks}, {args.n_episodes} episodes per task, batch {args.batch_size}, {args.rounds} "
+        "rounds, "
+        "policy: Meta-World scripted expert"
+    )
     for mode, summary in results.items():
-        print(f"\n{mode.replace('_', ' of ')} episodes per task"
-              + (" (as lerobot-eval records)" if mode == f"videos_{LEROBOT_EVAL_VIDEOS}" else " (rollouts alone)"))
+        print(
+            f"\n{mode.replace('_', ' of ')} episodes per task"
+            + (
+                " (as lerobot-eval records)"
+                if mode == f"videos_{LEROBOT_EVAL_VIDEOS}"
+                else " (rollouts alone)"
+            )
+        )
         print(f"{'env':<24} {'episodes/min':>12} {'speedup':>8} {'with build':>11} {'success %':>10}")
         for variant, row in summary.items():
-            print(f"{variant:<24} {row['episodes_per_min']:>12.1f} {row['speedup_vs_lerobot']:>7.2f}x "
-                  f"{row['speedup_vs_lerobot_with_env_build']:>10.2f}x {row['pc_success']:>10.1f}")
+            print(
+                f"{variant:<24} {row['episodes_per_min']:>12.1f} {row['speedup_vs_lerobot']:>7.2f}x "
+                f"{row['speedup_vs_lerobot_with_env_build']:>10.2f}x {row['pc_success']:>10.1f}"
+            )
     settings = {k: v for k, v in vars(args).items() if k not in ("worker", "videos_dir")}
     write_results(
-        "metaworld_env", "python bench/bench_metaworld_env.py " + " ".join(sys.argv[1:]),
+        "metaworld_env",
+        "python bench/bench_metaworld_env.py " + " ".join(sys.argv[1:]),
         {"settings": settings, "load_average": os.getloadavg(), "results": results},
     )
 

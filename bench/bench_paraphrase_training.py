@@ -43,10 +43,17 @@ def build(hypernetwork: str, args, **paraphrase_options) -> DetachPolicy:
             "observation.environment_state": PolicyFeature(FeatureType.ENV, (ENV_STATE_DIM,)),
         },
         output_features={"action": PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))},
-        device="cpu", text_encoder="minilm", chunk_size=1, n_action_steps=1, hypernetwork=hypernetwork,
-        target_hidden_dim=args.target_hidden_dim, target_num_hidden_layers=args.target_num_hidden_layers,
-        token_dim=args.token_dim, win_num_layers=args.win_num_layers,
-        num_refinement_steps=args.num_refinement_steps, **paraphrase_options,
+        device="cpu",
+        text_encoder="minilm",
+        chunk_size=1,
+        n_action_steps=1,
+        hypernetwork=hypernetwork,
+        target_hidden_dim=args.target_hidden_dim,
+        target_num_hidden_layers=args.target_num_hidden_layers,
+        token_dim=args.token_dim,
+        win_num_layers=args.win_num_layers,
+        num_refinement_steps=args.num_refinement_steps,
+        **paraphrase_options,
     )
     return DetachPolicy(config)
 
@@ -80,8 +87,13 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--batch_size", type=int, default=256)
-    parser.add_argument("--per_batch", type=int, nargs="*", default=[1, 2, 4],
-                        help="train_paraphrases_per_batch values to time besides the paper's per-sample draw")
+    parser.add_argument(
+        "--per_batch",
+        type=int,
+        nargs="*",
+        default=[1, 2, 4],
+        help="train_paraphrases_per_batch values to time besides the paper's per-sample draw",
+    )
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--target_hidden_dim", type=int, default=32)
@@ -114,13 +126,24 @@ def main() -> None:
     print(f"{'policy / instructions':<28} {'step s':>8} {'x original':>10} {'distinct strings':>17}")
     for name, t in times.items():
         hypernetwork = name.split("/")[0]
-        rows[name] = {"step_s": t, "over_original": t["min"] / times[f"{hypernetwork}/original"]["min"],
-                      "mean_distinct_instructions": sum(distinct[name]) / len(distinct[name])}
-        print(f"{name:<28} {t['min']:>8.3f} {rows[name]['over_original']:>10.2f} "
-              f"{rows[name]['mean_distinct_instructions']:>17.1f}")
-    write_results("paraphrase_training", command_line("bench_paraphrase_training.py"), {
-        "settings": vars(args), "rows": rows, "load_average_at_start": machine["load_average_at_start"],
-    })
+        rows[name] = {
+            "step_s": t,
+            "over_original": t["min"] / times[f"{hypernetwork}/original"]["min"],
+            "mean_distinct_instructions": sum(distinct[name]) / len(distinct[name]),
+        }
+        print(
+            f"{name:<28} {t['min']:>8.3f} {rows[name]['over_original']:>10.2f} "
+            f"{rows[name]['mean_distinct_instructions']:>17.1f}"
+        )
+    write_results(
+        "paraphrase_training",
+        command_line("bench_paraphrase_training.py"),
+        {
+            "settings": vars(args),
+            "rows": rows,
+            "load_average_at_start": machine["load_average_at_start"],
+        },
+    )
 
 
 if __name__ == "__main__":

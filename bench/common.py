@@ -1,4 +1,5 @@
-"""Shared benchmark plumbing: Meta-World features and batches, interleaved timing, peak memory, machine info, JSON.
+"""Shared benchmark plumbing: Meta-World features and batches, interleaved timing, peak memory, machine info,
+JSON.
 
 These machines are noisy, so every benchmark times its candidates round-robin in the same process and reports
 ratios against a baseline measured in that same run. Other processes only ever add time, so ratios use the
@@ -34,7 +35,9 @@ def metaworld_features(image_size: int = 128) -> tuple[dict, dict]:
     return inputs, {"action": PolicyFeature(FeatureType.ACTION, (4,))}
 
 
-def observation_batch(batch_size: int, image_size: int, tasks: list[str], chunk_size: int | None = None) -> dict:
+def observation_batch(
+    batch_size: int, image_size: int, tasks: list[str], chunk_size: int | None = None
+) -> dict:
     batch = {
         "observation.image": torch.rand(batch_size, 3, image_size, image_size),
         "observation.state": torch.randn(batch_size, 4),
@@ -47,8 +50,18 @@ def observation_batch(batch_size: int, image_size: int, tasks: list[str], chunk_
 
 
 def instructions(count: int) -> list[str]:
-    """`count` distinct instruction strings of Meta-World's kind (the text encoder tokenises each separately)."""
-    objects = ["the drawer", "the door", "the window", "the button", "the puck", "the peg", "the lever", "the faucet"]
+    """`count` distinct instruction strings of Meta-World's kind (the text encoder tokenises each
+    separately)."""
+    objects = [
+        "the drawer",
+        "the door",
+        "the window",
+        "the button",
+        "the puck",
+        "the peg",
+        "the lever",
+        "the faucet",
+    ]
     verbs = ["open", "close", "push", "press"]
     return [f"{verbs[i % 4]} {objects[(i // 4) % 8]} (variant {i // 32})" for i in range(count)]
 
@@ -76,11 +89,11 @@ def _status_kib(field: str) -> int:
 def peak_memory_mib(fn: Callable[[], object], absolute: bool = False) -> float:
     """Peak resident memory (MiB) that running `fn` adds above what was resident when it started (Linux).
 
-    Freed heap memory is first handed back to the OS (glibc's malloc_trim; torch's CPU allocator does not cache),
-    then the kernel's high-water mark is reset to the current RSS (/proc/self/clear_refs, "5"); the peak of the
-    call is VmHWM afterwards minus VmRSS before. It counts everything the call allocates: activations, gradients,
-    optimiser state created on the first step, and transient buffers of the kernels. With `absolute`, the peak
-    resident set of the whole process during the call instead.
+    Freed heap memory is first handed back to the OS (glibc's malloc_trim; torch's CPU allocator does not
+    cache), then the kernel's high-water mark is reset to the current RSS (/proc/self/clear_refs, "5"); the
+    peak of the call is VmHWM afterwards minus VmRSS before. It counts everything the call allocates:
+    activations, gradients, optimiser state created on the first step, and transient buffers of the kernels.
+    With `absolute`, the peak resident set of the whole process during the call instead.
     """
     gc.collect()
     ctypes.CDLL("libc.so.6").malloc_trim(0)
@@ -91,7 +104,8 @@ def peak_memory_mib(fn: Callable[[], object], absolute: bool = False) -> float:
 
 
 def matmul_gflops(size: int = 1024, repeats: int = 5) -> float:
-    """The CPU's float32 matmul throughput with this process's torch threads: the practical limit of dense work."""
+    """The CPU's float32 matmul throughput with this process's torch threads: the practical limit of dense
+    work."""
     a, b = torch.randn(size, size), torch.randn(size, size)
     a @ b
     start = time.perf_counter()
@@ -104,12 +118,20 @@ def machine_info() -> dict:
     import lerobot
     import transformers
 
-    cpu = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")), "")
+    cpu = next(
+        (line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")), ""
+    )
     info = {
-        "machine": platform.machine(), "cpu": cpu or platform.processor(), "os_cpu_count": os.cpu_count(),
-        "cpu_count": torch.get_num_threads(), "load_average_at_start": os.getloadavg(),
-        "python": platform.python_version(), "torch": torch.__version__, "lerobot": lerobot.__version__,
-        "transformers": transformers.__version__, "device": "cpu",
+        "machine": platform.machine(),
+        "cpu": cpu or platform.processor(),
+        "os_cpu_count": os.cpu_count(),
+        "cpu_count": torch.get_num_threads(),
+        "load_average_at_start": os.getloadavg(),
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "lerobot": lerobot.__version__,
+        "transformers": transformers.__version__,
+        "device": "cpu",
     }
     try:
         import peft

@@ -1,11 +1,12 @@
 """Where `lerobot-hyper-record`'s time goes, per recording mode (cProfile, one process, one thread).
 
 For each mode it records the same tasks and episodes and prints the share of the recording's time spent in:
-rendering (MuJoCo's renderer and reading its pixels), resizing frames, simulating (Meta-World's step and reset,
-the scripted expert), LeRobot's dataset writing (`add_frame`, `save_episode`, and inside it `embed_images`, a
-per-row `datasets.map` LeRobot runs even for datasets without images), and the rest.
+rendering (MuJoCo's renderer and reading its pixels), resizing frames, simulating (Meta-World's step and
+reset, the scripted expert), LeRobot's dataset writing (`add_frame`, `save_episode`, and inside it
+`embed_images`, a per-row `datasets.map` LeRobot runs even for datasets without images), and the rest.
 
-    python bench/profile_recording.py                     # pixels at 64 px and state only, 2 tasks x 3 episodes
+    python bench/profile_recording.py                     # pixels at 64 px and state only, 2 tasks x 3
+    episodes
 """
 
 import argparse
@@ -22,8 +23,8 @@ from datasets.utils.logging import disable_progress_bar
 from lerobot_hyper_envs.dataset_writer import OutputDatasetConfig
 from lerobot_hyper_envs.metaworld.record import MetaworldRecordConfig, MetaworldTasksConfig, record
 
-# (label, substrings of "file:function" whose cumulative time is that part); the first match of a call tree wins,
-# so nested parts (embed_images inside save_episode) are listed before their parents.
+# (label, substrings of "file:function" whose cumulative time is that part); the first match of a call tree
+# wins, so nested parts (embed_images inside save_episode) are listed before their parents.
 PARTS = (
     ("render", ("mjr_render", "mjr_readPixels")),
     ("resize", ("images.py:resize_uint8_hwc",)),
@@ -62,7 +63,9 @@ def profile(cfg: MetaworldRecordConfig) -> dict[str, float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--tasks", default="drawer-close-v3,button-press-topdown-v3")
     parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--image_size", type=int, default=64)
@@ -70,23 +73,36 @@ def main() -> None:
     machine = print_machine()
     torch.set_num_threads(1)
     disable_progress_bar()
-    modes = {"pixels": {"image_size": args.image_size}, "state": {"obs_type": "agent_pos", "full_state": True}}
+    modes = {
+        "pixels": {"image_size": args.image_size},
+        "state": {"obs_type": "agent_pos", "full_state": True},
+    }
     results = {}
     with tempfile.TemporaryDirectory() as scratch:
         for mode, flags in modes.items():
             root = Path(scratch) / mode
-            cfg = MetaworldRecordConfig(env=MetaworldTasksConfig(task=args.tasks), episodes_per_task=args.episodes,
-                                        dataset=OutputDatasetConfig(repo_id="local/profile", root=root),
-                                        keep_failed=True, **flags)
+            cfg = MetaworldRecordConfig(
+                env=MetaworldTasksConfig(task=args.tasks),
+                episodes_per_task=args.episodes,
+                dataset=OutputDatasetConfig(repo_id="local/profile", root=root),
+                keep_failed=True,
+                **flags,
+            )
             results[mode] = profile(cfg)
             shutil.rmtree(root)
             print(f"{mode} ({results[mode]['total_s']:.1f} s under cProfile):")
             for label, share in results[mode].items():
                 if label != "total_s":
                     print(f"  {label:<32} {100 * share:5.1f} %")
-    write_results("profile_recording", command_line("profile_recording.py"),
-                  {"settings": vars(args), "shares": results,
-                   "load_average_at_start": machine["load_average_at_start"]})
+    write_results(
+        "profile_recording",
+        command_line("profile_recording.py"),
+        {
+            "settings": vars(args),
+            "shares": results,
+            "load_average_at_start": machine["load_average_at_start"],
+        },
+    )
 
 
 if __name__ == "__main__":

@@ -23,10 +23,14 @@ class CrossAttentionBlock(nn.Module):
         self.ffn = nn.Sequential(nn.Linear(dim, ffn_mult * dim), nn.GELU(), nn.Linear(ffn_mult * dim, dim))
 
     def forward(
-        self, queries: Tensor, keys_values: Tensor, kv_padding_mask: Tensor | None = None, values: Tensor | None = None
+        self,
+        queries: Tensor,
+        keys_values: Tensor,
+        kv_padding_mask: Tensor | None = None,
+        values: Tensor | None = None,
     ) -> Tensor:
-        """queries (U, Nq, D), keys_values (U, Nk, D); kv_padding_mask (U, Nk) True where padded; values (U, Nk, D)
-        only with `separate_values` (else the keys are the values)."""
+        """queries (U, Nq, D), keys_values (U, Nk, D); kv_padding_mask (U, Nk) True where padded; values (U,
+        Nk, D) only with `separate_values` (else the keys are the values)."""
         if (values is None) != (self.norm_v is None):
             raise ValueError("values are given exactly when the block was built with separate_values=True")
         keys = self.norm_kv(keys_values)
@@ -44,7 +48,8 @@ def padding_mask(valid: Tensor) -> Tensor:
 
 
 def sinusoidal_positions(count: int, dim: int) -> Tensor:
-    """Fixed position codes, so that row tokens of a layer are told apart without learning per-row embeddings."""
+    """Fixed position codes, so that row tokens of a layer are told apart without learning per-row
+    embeddings."""
     position = torch.arange(count, dtype=torch.float32).unsqueeze(1)
     freq = torch.exp(torch.arange(0, dim, 2, dtype=torch.float32) * (-torch.log(torch.tensor(10000.0)) / dim))
     codes = torch.zeros(count, dim)

@@ -45,10 +45,14 @@ def load_weights_strictly(model: nn.Module, model_file: str | Path, device: str,
         raise CheckpointMismatchError(f"{prefix}: {err}") from err
     reshaped = sorted(k for k, shape in shapes.items() if k in expected and tuple(expected[k].shape) != shape)
     if reshaped:
-        shown = "; ".join(f"'{k}' is {shapes[k]} in the file, {tuple(expected[k].shape)} in the model"
-                          for k in reshaped[:KEYS_SHOWN])
-        raise CheckpointMismatchError(f"{prefix}: {len(reshaped)} tensor(s) have another shape ({shown}); "
-                                      "the file was saved from a differently configured model.")
+        shown = "; ".join(
+            f"'{k}' is {shapes[k]} in the file, {tuple(expected[k].shape)} in the model"
+            for k in reshaped[:KEYS_SHOWN]
+        )
+        raise CheckpointMismatchError(
+            f"{prefix}: {len(reshaped)} tensor(s) have another shape ({shown}); "
+            "the file was saved from a differently configured model."
+        )
     # safetensors' own loader knows which missing keys are tied to saved ones.
     missing, unexpected = load_model(model, str(model_file), strict=False, device=device)
     if missing or unexpected:
@@ -66,8 +70,10 @@ def saved_features(checkpoint_dir: Path) -> dict[str, PolicyFeature] | None:
         return None
     config = json.loads(path.read_text())
     features = {**(config.get("input_features") or {}), **(config.get("output_features") or {})}
-    return {key: PolicyFeature(type=FeatureType(f["type"]), shape=tuple(f["shape"]))
-            for key, f in features.items()}
+    return {
+        key: PolicyFeature(type=FeatureType(f["type"]), shape=tuple(f["shape"]))
+        for key, f in features.items()
+    }
 
 
 def check_checkpoint_features(config, checkpoint_dir: Path) -> None:

@@ -1,9 +1,10 @@
-"""Flags renamed to LeRobot's spelling (`--dataset.root`, `--policy.device`, `--optimizer.lr`) stay accepted under
-their old names for one release.
+"""Flags renamed to LeRobot's spelling (`--dataset.root`, `--policy.device`, `--optimizer.lr`) stay accepted
+under their old names for one release.
 
-Each CLI keeps a table {old flag: new flag} and calls `accept_deprecated_flags` before its parser reads `sys.argv`
-(draccus or argparse alike): an old flag is renamed in place, in both the `--old=value` and the `--old value` form,
-and one line per old flag on stderr names the new flag. Only whole flag names are renamed: `--root` is, while
+Each CLI keeps a table {old flag: new flag} and calls `accept_deprecated_flags` before its parser reads
+`sys.argv` (draccus or argparse alike): an old flag is renamed in place, in both the `--old=value` and the
+`--old value` form, and one line per old flag on stderr names the new flag. Only whole flag names are renamed:
+`--root` is, while
 `--source.root` or `--rooted` are not. Stored settings compared on resume (a writer's `progress.json`, a zoo's
 `build.json`) may come from the previous release: `renamed_settings` reads their keys under the new names.
 """
@@ -32,8 +33,10 @@ def rename_deprecated_flags(argv: list[str], renamed: Mapping[str, str], tool: s
         rewritten.append(arg)
     for old, new in renamed.items():
         if old in given:
-            print(f"{tool}: {old} is deprecated and will be removed in the next release; use {new}.",
-                  file=sys.stderr)
+            print(
+                f"{tool}: {old} is deprecated and will be removed in the next release; use {new}.",
+                file=sys.stderr,
+            )
     return rewritten
 
 
@@ -43,6 +46,7 @@ def accept_deprecated_flags(renamed: Mapping[str, str], tool: str) -> None:
 
 
 def renamed_settings(settings: Mapping, renamed: Mapping[str, str]) -> dict:
-    """Flat settings {"root": ...} (dotted for nested configs) with the keys of old flags under the new names."""
+    """Flat settings {"root": ...} (dotted for nested configs) with the keys of old flags under the new
+    names."""
     keys = {old.removeprefix("--"): new.removeprefix("--") for old, new in renamed.items()}
     return {keys.get(key, key): value for key, value in settings.items()}

@@ -1,8 +1,8 @@
 """What `lerobot-eval` wrote to `eval_info.json`, read once for every results printer, plot and recipe.
 
 Both LeRobot 0.4 and 0.7 write `{"per_task": [{"task_group", "task_id", "metrics": {"successes": [...],
-"sum_rewards": [...], ...}}], "per_group": ..., "overall": ...}`; the per-episode lists are the raw results every
-summary here is computed from, so a table never depends on which aggregate a LeRobot version adds.
+"sum_rewards": [...], ...}}], "per_group": ..., "overall": ...}`; the per-episode lists are the raw results
+every summary here is computed from, so a table never depends on which aggregate a LeRobot version adds.
 """
 
 import json
@@ -14,7 +14,8 @@ from pathlib import Path
 
 @dataclass(frozen=True)
 class TaskOutcome:
-    """One task's episodes: `group` is its `--env.task` item (a task or split name), `task_id` its index there."""
+    """One task's episodes: `group` is its `--env.task` item (a task or split name), `task_id` its index
+    there."""
 
     group: str
     task_id: int
@@ -32,13 +33,15 @@ class TaskOutcome:
 
 
 def read_eval_info(path: str | Path) -> list[TaskOutcome]:
-    """The tasks of one `eval_info.json`, in lerobot-eval's order; a clear error for a file of another kind."""
+    """The tasks of one `eval_info.json`, in lerobot-eval's order; a clear error for a file of another
+    kind."""
     path = Path(path)
     try:
         info = json.loads(path.read_text())
         return [
             TaskOutcome(
-                group=str(row["task_group"]), task_id=int(row["task_id"]),
+                group=str(row["task_group"]),
+                task_id=int(row["task_id"]),
                 successes=tuple(bool(s) for s in row["metrics"]["successes"]),
                 sum_rewards=tuple(float(r) for r in row["metrics"]["sum_rewards"]),
             )
@@ -46,7 +49,8 @@ def read_eval_info(path: str | Path) -> list[TaskOutcome]:
         ]
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as err:
         raise ValueError(
-            f"{path} is not an eval_info.json written by lerobot-eval (expected per_task rows with per-episode "
+            f"{path} is not an eval_info.json written by lerobot-eval (expected per_task rows with "
+            "per-episode "
             f"metrics): {type(err).__name__}: {err}"
         ) from err
 
@@ -63,8 +67,10 @@ def mean_and_std(values: list[float]) -> tuple[float, float]:
 
 
 def seed_results(method_dir: Path, split: str | None = None) -> dict[str, list[TaskOutcome]]:
-    """`<method_dir>/seed<k>/eval_info.json` of every seed (with `split`: `<method_dir>/seed<k>/<split>/eval_info.json`,
-    one evaluation of several per seed), keyed by the seed folder's name, in seed order."""
+    """`<method_dir>/seed<k>/eval_info.json` of every seed (with `split`:
+    `<method_dir>/seed<k>/<split>/eval_info.json`, one evaluation of several per seed), keyed by the seed
+    folder's name, in seed order.
+    """
     pattern = f"seed*/{split}/eval_info.json" if split else "seed*/eval_info.json"
     seed_dirs = {path.parents[1] if split else path.parent: path for path in method_dir.glob(pattern)}
     order = sorted(seed_dirs, key=lambda d: int(d.name.removeprefix("seed")))
@@ -82,5 +88,7 @@ def update_page_table(page: Path, results: Path, table: str) -> None:
     text = page.read_text()
     block = page_table_block(results.as_posix())
     if not block.search(text):
-        raise ValueError(f"--page={page} has no '<!-- table: {results.as_posix()} -->' ... '<!-- end table -->' block.")
+        raise ValueError(
+            f"--page={page} has no '<!-- table: {results.as_posix()} -->' ... '<!-- end table -->' block."
+        )
     page.write_text(block.sub(lambda match: f"{match.group(1)}\n{table}\n{match.group(3)}", text))

@@ -1,12 +1,14 @@
-"""A pretrained LeRobot policy of any registered type as the frozen base of an adapter policy (hyper_lora, mt_lora).
+"""A pretrained LeRobot policy of any registered type as the frozen base of an adapter policy (hyper_lora,
+mt_lora).
 
-The adapter's config embeds the base's config (`base_config`, written into its config.json) and, once the base's
-weights are loaded, the base is a sub-module of the adapter policy, so its weights go into the adapter's
+The adapter's config embeds the base's config (`base_config`, written into its config.json) and, once the
+base's weights are loaded, the base is a sub-module of the adapter policy, so its weights go into the
+adapter's
 `model.safetensors` (`base_embedded`). A saved adapter checkpoint therefore evaluates on its own; only fresh
 training reads `base_policy_path` (a checkpoint directory or a Hub repo id, whose commit is recorded in
-`base_policy_revision`, so every file of the base comes from that one commit). The base's weights load strictly
-(lerobot_hyper.checkpoints). The base's own processors (with the normalisation stats it was trained with) become
-the adapter's processors, so observations and actions mean the same for both.
+`base_policy_revision`, so every file of the base comes from that one commit). The base's weights load
+strictly (lerobot_hyper.checkpoints). The base's own processors (with the normalisation stats it was trained
+with) become the adapter's processors, so observations and actions mean the same for both.
 """
 
 import inspect
@@ -33,8 +35,10 @@ from .optim_presets import AdamWCosinePresets
 from .policy_config import FeatureShapeError, check_dataset_features, check_policy_config
 
 CHECKPOINT_HINT = (
-    "expected a LeRobot policy checkpoint directory (e.g. outputs/train/<run>/checkpoints/last/pretrained_model, "
-    "holding config.json, model.safetensors and the policy_*processor.json files) or a Hub repo id (owner/name)"
+    "expected a LeRobot policy checkpoint directory (e.g. "
+    "outputs/train/<run>/checkpoints/last/pretrained_model, "
+    "holding config.json, model.safetensors and the policy_*processor.json files) or a Hub repo id "
+    "(owner/name)"
 )
 
 # The files of a base checkpoint: its config, its weights (one file or shards) and its processors.
@@ -42,9 +46,11 @@ WEIGHT_PATTERNS = ["config.json", "model.safetensors", "model.safetensors.index.
 PROCESSOR_PATTERNS = ["policy_*processor*"]
 
 
-def checkpoint_folder(path: str, revision: str | None, patterns: list[str], required: str,
-                      field_name: str = "base_policy_path") -> tuple[Path, str | None]:
-    """(local folder, Hub commit or None) holding `patterns` of the checkpoint at `path`, which must have the file
+def checkpoint_folder(
+    path: str, revision: str | None, patterns: list[str], required: str, field_name: str = "base_policy_path"
+) -> tuple[Path, str | None]:
+    """(local folder, Hub commit or None) holding `patterns` of the checkpoint at `path`, which must have the
+    file
     `required`; errors name the field."""
     snapshot = local_snapshot(path, revision, patterns, field_name, CHECKPOINT_HINT)
     if not (snapshot.folder / required).is_file():
@@ -52,17 +58,19 @@ def checkpoint_folder(path: str, revision: str | None, patterns: list[str], requ
     return snapshot.folder, snapshot.revision
 
 
-def read_base_config(path: str, revision: str | None = None,
-                     field_name: str = "base_policy_path") -> tuple[dict[str, Any], str | None]:
-    """(the base policy's config.json, its Hub commit or None), after checking that its type is registered and is
-    not itself an adapter."""
+def read_base_config(
+    path: str, revision: str | None = None, field_name: str = "base_policy_path"
+) -> tuple[dict[str, Any], str | None]:
+    """(the base policy's config.json, its Hub commit or None), after checking that its type is registered and
+    is not itself an adapter."""
     folder, revision = checkpoint_folder(path, revision, ["config.json"], "config.json", field_name)
     config = json.loads((folder / "config.json").read_text())
     policy_type = config.get("type")
     known = PreTrainedConfig.get_known_choices()
     if policy_type not in known:
         raise ConfigError(
-            f"{field_name}='{path}' holds a policy of type {policy_type!r}, which is not a registered LeRobot policy "
+            f"{field_name}='{path}' holds a policy of type {policy_type!r}, which is not a registered "
+            "LeRobot policy "
             f"type (registered: {sorted(known)}). Install and import the plugin that defines it."
         )
     if issubclass(PreTrainedConfig.get_choice_class(policy_type), FrozenBaseConfig):
@@ -75,9 +83,11 @@ def read_base_config(path: str, revision: str | None = None,
 
 @dataclass
 class FrozenBaseConfig(AdamWCosinePresets, PreTrainedConfig):
-    """Fields and delegations shared by adapter policies: features, delta indices and normalisation are the base's."""
+    """Fields and delegations shared by adapter policies: features, delta indices and normalisation are the
+    base's."""
 
-    # The pretrained policy to adapt: a LeRobot checkpoint directory or Hub repo id of any registered policy type.
+    # The pretrained policy to adapt: a LeRobot checkpoint directory or Hub repo id of any registered policy
+    # type.
     base_policy_path: str | None = None
     # The Hub commit base_policy_path was read at (branch, tag or hash; None: the default branch, resolved and
     # recorded here by the first download; stays None for a local checkpoint).
@@ -87,8 +97,8 @@ class FrozenBaseConfig(AdamWCosinePresets, PreTrainedConfig):
     base_config: dict[str, Any] | None = None
     # True once the base's weights are part of this policy's state dict (and so of its checkpoints).
     base_embedded: bool = False
-    # Regex (full match) over the base's module names selecting the nn.Linear layers to adapt. None: the default
-    # of the base's type (lerobot_hyper.lora_targets), written here once resolved.
+    # Regex (full match) over the base's module names selecting the nn.Linear layers to adapt. None: the
+    # default of the base's type (lerobot_hyper.lora_targets), written here once resolved.
     lora_target_modules: str | None = None
     # Names of base sub-modules trained along with the adapters (e.g. "model.action_head" of ACT).
     trainable_base_modules: list[str] = field(default_factory=list)
@@ -153,7 +163,8 @@ def _shape(feature: PolicyFeature | None) -> str:
 
 
 def build_base_policy(config: FrozenBaseConfig) -> PreTrainedPolicy:
-    """The base policy with its pretrained weights (fresh adaptation) or as an architecture whose weights will be
+    """The base policy with its pretrained weights (fresh adaptation) or as an architecture whose weights will
+    be
     loaded from the adapter's own checkpoint (`base_embedded`). All parameters frozen."""
     policy_class = get_policy_class(config.base.type)
     if config.base_embedded:
@@ -165,11 +176,17 @@ def build_base_policy(config: FrozenBaseConfig) -> PreTrainedPolicy:
 
 
 def load_base_policy(policy_class: type[PreTrainedPolicy], config: FrozenBaseConfig) -> PreTrainedPolicy:
-    """The pretrained base, loaded strictly: a weights file that does not match the base's config.json fails."""
-    folder, _ = checkpoint_folder(config.base_policy_path, config.base_policy_revision, WEIGHT_PATTERNS, "config.json")
+    """The pretrained base, loaded strictly: a weights file that does not match the base's config.json
+    fails."""
+    folder, _ = checkpoint_folder(
+        config.base_policy_path, config.base_policy_revision, WEIGHT_PATTERNS, "config.json"
+    )
     what = f"base '{config.base.type}'"
     weights = folder / "model.safetensors"
-    if weights.is_file() and policy_class.from_pretrained.__func__ is PreTrainedPolicy.from_pretrained.__func__:
+    if (
+        weights.is_file()
+        and policy_class.from_pretrained.__func__ is PreTrainedPolicy.from_pretrained.__func__
+    ):
         base = policy_class(config.base)
         load_weights_strictly(base, weights, config.base.device, what)
         return base.to(config.base.device).eval()
@@ -181,23 +198,30 @@ def load_base_policy(policy_class: type[PreTrainedPolicy], config: FrozenBaseCon
 
 
 def unfreeze_base_modules(base: nn.Module, names: list[str]) -> None:
-    """Make the named base sub-modules trainable (after any adapter injection, which may freeze everything else)."""
+    """Make the named base sub-modules trainable (after any adapter injection, which may freeze everything
+    else)."""
     for name in names:
         try:
             module = base.get_submodule(name)
         except AttributeError as err:
             top_level = [n for n, _ in base.named_children()]
             raise ConfigError(
-                f"trainable_base_modules: the base {type(base).__name__} has no sub-module '{name}' (dotted module "
+                f"trainable_base_modules: the base {type(base).__name__} has no sub-module '{name}' (dotted "
+                "module "
                 f"name; top-level modules: {top_level})."
             ) from err
         module.requires_grad_(True)
 
 
 def base_processors(config: FrozenBaseConfig):
-    """The base checkpoint's own pre/post-processors (and normalisation stats), moved to this policy's device."""
-    folder, _ = checkpoint_folder(config.base_policy_path, config.base_policy_revision, PROCESSOR_PATTERNS,
-                                  f"{POLICY_PREPROCESSOR_DEFAULT_NAME}.json")
+    """The base checkpoint's own pre/post-processors (and normalisation stats), moved to this policy's
+    device."""
+    folder, _ = checkpoint_folder(
+        config.base_policy_path,
+        config.base_policy_revision,
+        PROCESSOR_PATTERNS,
+        f"{POLICY_PREPROCESSOR_DEFAULT_NAME}.json",
+    )
     return make_pre_post_processors(
         config.base,
         pretrained_path=str(folder),
@@ -210,8 +234,9 @@ def count_parameters(module: nn.Module, trainable_only: bool = True) -> int:
 
 
 class FrozenBasePolicy(ModelCardHooks, StrictCheckpoints, PreTrainedPolicy):
-    """An adapter policy around a frozen base (`self.base`): construction, optimiser parameters, reset, the base's
-    loss with the inputs and the loss checked for NaN / inf, and the model card's parameter count. Subclasses set
+    """An adapter policy around a frozen base (`self.base`): construction, optimiser parameters, reset, the
+    base's loss with the inputs and the loss checked for NaN / inf, and the model card's parameter count.
+    Subclasses set
     `config_class`, `name` and `model_card_tags`, and ship `model_card_template.md` in their package
     (`lerobot_hyper.model_card`)."""
 
@@ -231,13 +256,15 @@ class FrozenBasePolicy(ModelCardHooks, StrictCheckpoints, PreTrainedPolicy):
         check_finite_batch(batch, [*self.config.input_features, *self.config.output_features])
 
     def base_forward(self, batch: dict[str, Tensor], reduction: str) -> tuple[Tensor, dict | None]:
-        """The base's training loss, checked; per-sample losses (reduction="none") only where the base has them."""
+        """The base's training loss, checked; per-sample losses (reduction="none") only where the base has
+        them."""
         self.check_inputs(batch)
         if reduction == "mean":
             loss, info = self.base.forward(batch)
         elif "reduction" not in inspect.signature(self.base.forward).parameters:
             raise ValueError(
-                f"reduction='{reduction}': the base '{self.base.name}' policy's forward has no per-sample losses."
+                f"reduction='{reduction}': the base '{self.base.name}' policy's forward has no per-sample "
+                "losses."
             )
         else:
             loss, info = self.base.forward(batch, reduction=reduction)

@@ -1,9 +1,10 @@
-"""Rows of a batch grouped by the weight set each row uses, so that one batched matmul applies every set to its rows.
+"""Rows of a batch grouped by the weight set each row uses, so that one batched matmul applies every set to
+its rows.
 
-A batch of n rows drawn from U << n weight sets (one set per distinct instruction) is sorted by set and scattered
-into a (U, block_size, ...) tensor, one zero-padded block per set; `torch.bmm` then multiplies each block by its own
-set at the cost of U dense products (never n weight copies), and the results are gathered back into row order.
-The generated target MLPs (`target_mlp.grouped_linear`) and the per-sample LoRA updates
+A batch of n rows drawn from U << n weight sets (one set per distinct instruction) is sorted by set and
+scattered into a (U, block_size, ...) tensor, one zero-padded block per set; `torch.bmm` then multiplies each
+block by its own set at the cost of U dense products (never n weight copies), and the results are gathered
+back into row order. The generated target MLPs (`target_mlp.grouped_linear`) and the per-sample LoRA updates
 (`batched_lora.grouped_low_rank`) both run on it.
 """
 
@@ -40,8 +41,8 @@ class RowGroups:
         return blocks
 
     def gather(self, blocks: Tensor) -> Tensor:
-        """blocks (num_groups, block_size, ...) -> rows (n, ...) in the batch's order, in the blocks' dtype (under
-        autocast that of the products, which may be below the rows')."""
+        """blocks (num_groups, block_size, ...) -> rows (n, ...) in the batch's order, in the blocks' dtype
+        (under autocast that of the products, which may be below the rows')."""
         rows = blocks.new_empty(self.order.shape[0], *blocks.shape[2:])
         rows[self.order] = blocks[self.group, self.slot]
         return rows

@@ -30,10 +30,17 @@ class Snapshot:
     revision: str | None  # the commit hash of a Hub download; None for a local folder
 
 
-def local_snapshot(path: str, revision: str | None, allow_patterns: list[str] | None, field_name: str,
-                   hint: str, repo_type: str = "model") -> Snapshot:
+def local_snapshot(
+    path: str,
+    revision: str | None,
+    allow_patterns: list[str] | None,
+    field_name: str,
+    hint: str,
+    repo_type: str = "model",
+) -> Snapshot:
     """The local folder holding `path`'s files: `path` itself if it is a folder, else a download of the Hub
-    repo `path` (of `repo_type`) at `revision` (a branch, tag or commit; None: the default branch) restricted to
+    repo `path` (of `repo_type`) at `revision` (a branch, tag or commit; None: the default branch) restricted
+    to
     `allow_patterns` (None: every file)."""
     local = Path(path).expanduser()
     if local.is_dir():
@@ -43,8 +50,11 @@ def local_snapshot(path: str, revision: str | None, allow_patterns: list[str] | 
     if not is_hub_repo_id(path):
         raise ConfigPathError(f"{field_name}='{path}' does not exist: {hint}.")
     try:
-        folder = Path(snapshot_download(repo_id=path, repo_type=repo_type, revision=revision,
-                                        allow_patterns=allow_patterns))
+        folder = Path(
+            snapshot_download(
+                repo_id=path, repo_type=repo_type, revision=revision, allow_patterns=allow_patterns
+            )
+        )
     except Exception as err:  # offline, unknown repo or revision: all mean "no such artefact here"
         at = f" at revision '{revision}'" if revision else ""
         raise ConfigPathError(

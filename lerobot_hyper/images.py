@@ -1,7 +1,8 @@
 """Image resizing shared by the demo recorders and the policies' visual encoders.
 
-Recorders store frames already resized with this function, and policies resize whatever the simulator renders with
-the same function, so a recorded frame and an evaluation frame of the same scene match (up to uint8 rounding).
+Recorders store frames already resized with this function, and policies resize whatever the simulator renders
+with the same function, so a recorded frame and an evaluation frame of the same scene match (up to uint8
+rounding).
 """
 
 import torch
@@ -9,7 +10,8 @@ import torch.nn.functional as F
 
 
 def resize_images(images: torch.Tensor, size: int | tuple[int, int]) -> torch.Tensor:
-    """Resize float images (..., C, H, W) with antialiased bilinear interpolation; a no-op at the target size."""
+    """Resize float images (..., C, H, W) with antialiased bilinear interpolation; a no-op at the target
+    size."""
     height, width = (size, size) if isinstance(size, int) else size
     if images.shape[-2:] == (height, width):
         return images

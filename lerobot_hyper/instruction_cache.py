@@ -23,7 +23,8 @@ def unique_instructions(tasks: list[str], field_name: str = "task") -> tuple[lis
         if not isinstance(task, str) or not task.strip():
             raise ValueError(
                 f"'{field_name}' of sample {position} is {task!r}: expected a non-empty instruction string "
-                "(LeRobotDataset frames carry it from meta/tasks.parquet; envs provide it via task_description)."
+                "(LeRobotDataset frames carry it from meta/tasks.parquet; envs provide it via "
+                "task_description)."
             )
         inverse.append(index_of.setdefault(task, len(index_of)))
     return list(index_of), torch.tensor(inverse, dtype=torch.long)
@@ -45,7 +46,8 @@ class TextFeatureCache:
 
     def _fill(self, instructions: Iterable[str]) -> None:
         # One instruction at a time: a padded batch rounds differently with its length and company, and the
-        # features must not depend on which batch an instruction first appeared in (DDP ranks see other batches).
+        # features must not depend on which batch an instruction first appeared in (DDP ranks see other
+        # batches).
         for text in dict.fromkeys(instructions):
             if text not in self._features:
                 encoded = self.encoder.encode([text])
@@ -53,7 +55,9 @@ class TextFeatureCache:
 
     def __call__(self, instructions: list[str], device: torch.device | str) -> EncodedText:
         self._fill(instructions)
-        tokens = torch.nn.utils.rnn.pad_sequence([self._features[t][0] for t in instructions], batch_first=True)
+        tokens = torch.nn.utils.rnn.pad_sequence(
+            [self._features[t][0] for t in instructions], batch_first=True
+        )
         mask = torch.nn.utils.rnn.pad_sequence([self._features[t][1] for t in instructions], batch_first=True)
         return EncodedText(tokens=tokens.to(device), mask=mask.to(device))
 
@@ -64,7 +68,8 @@ def parameters_fingerprint(module: torch.nn.Module) -> tuple[int, ...]:
 
 
 class GeneratedCache:
-    """Values generated per instruction at inference, dropped as soon as the generating module's weights change."""
+    """Values generated per instruction at inference, dropped as soon as the generating module's weights
+    change."""
 
     def __init__(self):
         self._values: dict[str, object] = {}

@@ -12,8 +12,8 @@ How a card reaches the Hub:
 - LeRobot 0.7 publishes with a free function that renders LeRobot's generic card from the configs and calls no
   hook of the policy. Like LeRobot's own `generate_model_card(model_cfg, cfg, dataset_meta)`,
   `generate_model_card` here renders a card from a checkpoint and its training config alone, and
-  `lerobot-hyper-model-card` writes it into the checkpoint folder and, with `--policy.push_to_hub=true`, uploads
-  it as the Hub repo's README.md.
+  `lerobot-hyper-model-card` writes it into the checkpoint folder and, with `--policy.push_to_hub=true`,
+  uploads it as the Hub repo's README.md.
 """
 
 import importlib.metadata
@@ -284,7 +284,8 @@ def main(argv: list[str] | None = None) -> None:
         repo_id = args.repo_id or json.loads((args.path / "config.json").read_text()).get("repo_id")
         if not repo_id:
             parser.error(
-                "--policy.push_to_hub=true needs --policy.repo_id=<owner/name> (the checkpoint names no repo_id)"
+                "--policy.push_to_hub=true needs --policy.repo_id=<owner/name> (the checkpoint names no "
+                "repo_id)"
             )
         card.push_to_hub(repo_id, commit_message="Model card of lerobot_policy_hyper")
         print(f"Model card uploaded to https://huggingface.co/{repo_id}")

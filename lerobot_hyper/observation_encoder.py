@@ -25,9 +25,9 @@ def _group_norm(channels: int) -> nn.GroupNorm:
 def build_backbone(name: str, pretrained_weights: str | None, use_group_norm: bool) -> nn.Module:
     """A torchvision ResNet trunk with global average pooling, returning (B, feature_dim).
 
-    Normalisation: pretrained weights keep BatchNorm frozen at the statistics they were trained with (as LeRobot's
-    ACT: small robot batches would give other statistics); from scratch, GroupNorm (as LeRobot's Diffusion Policy)
-    or, with `use_group_norm=False`, BatchNorm trained as usual.
+    Normalisation: pretrained weights keep BatchNorm frozen at the statistics they were trained with (as
+    LeRobot's ACT: small robot batches would give other statistics); from scratch, GroupNorm (as LeRobot's
+    Diffusion Policy) or, with `use_group_norm=False`, BatchNorm trained as usual.
     """
     if name not in BACKBONE_FEATURE_DIMS:
         raise ValueError(f"vision_backbone='{name}': expected one of {sorted(BACKBONE_FEATURE_DIMS)}.")
@@ -42,7 +42,8 @@ def build_backbone(name: str, pretrained_weights: str | None, use_group_norm: bo
 
 # BatchNorm is affine at inference (frozen, or in eval mode): foldable into the convolution before it.
 FOLDABLE_NORMS = (FrozenBatchNorm2d, nn.BatchNorm2d)
-# (convolution, its norm) attribute pairs of torchvision's ResNet stem and blocks; downsample is Sequential(conv, bn).
+# (convolution, its norm) attribute pairs of torchvision's ResNet stem and blocks; downsample is
+# Sequential(conv, bn).
 CONV_NORM_PAIRS = (("conv1", "bn1"), ("conv2", "bn2"), ("conv3", "bn3"))
 
 
@@ -56,8 +57,10 @@ def _folded(conv: nn.Conv2d, norm: nn.Module) -> nn.Conv2d:
 
 
 def fold_batch_norm(backbone: nn.Module) -> nn.Module | None:
-    """An inference copy of a ResNet with every BatchNorm folded into its convolution (one op instead of two per
-    layer, same values up to float rounding), or None when it has no BatchNorm (GroupNorm cannot be folded)."""
+    """An inference copy of a ResNet with every BatchNorm folded into its convolution (one op instead of two
+    per
+    layer, same values up to float rounding), or None when it has no BatchNorm (GroupNorm cannot be folded).
+    """
     if not any(isinstance(m, FOLDABLE_NORMS) for m in backbone.modules()):
         return None
     folded = copy.deepcopy(backbone).eval()
@@ -74,31 +77,38 @@ def fold_batch_norm(backbone: nn.Module) -> nn.Module | None:
 
 
 def _state_fingerprint(module: nn.Module) -> tuple[int, ...]:
-    """Changes whenever a parameter or buffer is modified in place (optimiser step, load_state_dict, copy_)."""
+    """Changes whenever a parameter or buffer is modified in place (optimiser step, load_state_dict,
+    copy_)."""
     return tuple(t._version for t in module.state_dict(keep_vars=True).values())
 
 
 class ObservationEncoder(nn.Module):
     """Concatenates [ResNet(camera_1), ..., ResNet(camera_k), state, environment_state].
 
-    At inference on CPU (eval mode) the ResNets run channels-last (weights and frames NHWC): oneDNN's convolutions
-    and the channels-last max-pool and GroupNorm kernels then avoid the per-layer layout reorders of NCHW
-    (docs/profiling.md). Only the memory layout changes, not the values. In training mode the weights stay
-    contiguous: optimiser states take their parameters' layout, and LeRobot saves them with safetensors, which
-    refuses non-contiguous tensors. On other devices (GroupNorm's CUDA kernel wants NCHW) the layout stays
-    contiguous; it follows every `.to()` and every `train()` / `eval()`.
+    At inference on CPU (eval mode) the ResNets run channels-last (weights and frames NHWC): oneDNN's
+    convolutions and the channels-last max-pool and GroupNorm kernels then avoid the per-layer layout reorders
+    of NCHW (docs/profiling.md). Only the memory layout changes, not the values. In training mode the weights
+    stay contiguous: optimiser states take their parameters' layout, and LeRobot saves them with safetensors,
+    which refuses non-contiguous tensors. On other devices (GroupNorm's CUDA kernel wants NCHW) the layout
+    stays contiguous; it follows every `.to()` and every `train()` / `eval()`.
 
-    In eval mode, ResNets with BatchNorm (the paper's ImageNet backbone, frozen) run an inference copy with the
-    normalisation folded into the convolutions (`fold_batch_norm`), rebuilt whenever their weights change.
+    In eval mode, ResNets with BatchNorm (the paper's ImageNet backbone, frozen) run an inference copy with
+    the normalisation folded into the convolutions (`fold_batch_norm`), rebuilt whenever their weights change.
     """
 
     def __init__(
-        self, input_features: dict[str, PolicyFeature], image_size: int, backbone: str,
-        pretrained_weights: str | None, use_group_norm: bool,
+        self,
+        input_features: dict[str, PolicyFeature],
+        image_size: int,
+        backbone: str,
+        pretrained_weights: str | None,
+        use_group_norm: bool,
     ):
         super().__init__()
         self.image_keys = [k for k, f in input_features.items() if f.type is FeatureType.VISUAL]
-        self.vector_keys = [k for k, f in input_features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)]
+        self.vector_keys = [
+            k for k, f in input_features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)
+        ]
         self.image_size = image_size
         # ModuleDict keys may not contain dots; the camera key maps to its backbone by position.
         self.backbones = nn.ModuleList(

@@ -89,8 +89,9 @@ class ParaphraseSet:
                 )
             instruction, train, unseen = entry["instruction"], tuple(entry["train"]), tuple(entry["unseen"])
             if any(not isinstance(s, str) or not s.strip() for s in (instruction, *train, *unseen)):
-                raise ValueError(f"{source}: task {name!r} holds an empty or non-string instruction or "
-                                 "paraphrase.")
+                raise ValueError(
+                    f"{source}: task {name!r} holds an empty or non-string instruction or paraphrase."
+                )
             parsed[name] = TaskParaphrases(instruction, train, unseen)
         return cls(parsed, source)
 

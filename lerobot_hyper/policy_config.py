@@ -1,6 +1,8 @@
-"""The checks every policy of this package runs on its config before it builds anything: `--policy.path` pointing
-at another policy type's checkpoint, and dataset features whose shapes differ from the ones the policy was built
-for, must fail with a message that names both sides, not deep inside a constructor or a normaliser."""
+"""The checks every policy of this package runs on its config before it builds anything: `--policy.path`
+pointing at another policy type's checkpoint, and dataset features whose shapes differ from the ones the
+policy was built for, must fail with a message that names both sides, not deep inside a constructor or a
+normaliser.
+"""
 
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, PolicyFeature
@@ -22,7 +24,8 @@ def check_policy_config(policy_class: type, config: PreTrainedConfig) -> None:
     if not isinstance(config, expected):
         raise TypeError(
             f"{policy_class.__name__} needs a {expected.__name__}, got {type(config).__name__} (type "
-            f"'{getattr(config, 'type', '?')}'): --policy.path must point at a {policy_class.name} checkpoint."
+            f"'{getattr(config, 'type', '?')}'): --policy.path must point at a {policy_class.name} "
+            "checkpoint."
         )
 
 
@@ -51,5 +54,6 @@ def check_dataset_features(config: PreTrainedConfig, dataset_meta, policy_name: 
         raise FeatureShapeError(
             f"The dataset {dataset_meta.repo_id} has '{key}' of shape {actual}, but this {policy_name} "
             f"policy expects {expected}" + (" channels first" if len(expected) == 3 else "") + ": train on "
-            "data with that shape, or start a new policy from scratch (--policy.type) instead of --policy.path."
+            "data with that shape, or start a new policy from scratch (--policy.type) instead of "
+            "--policy.path."
         )

@@ -1,8 +1,8 @@
 """MLPs whose weights are generated: their shapes, their initialisation, and their per-sample application.
 
-Generated weights come with a leading "instruction" dimension U (one set per distinct instruction in the batch);
-each sample picks its set through an index tensor, so a batch of B samples from U << B instructions never
-materialises B weight copies.
+Generated weights come with a leading "instruction" dimension U (one set per distinct instruction in the
+batch); each sample picks its set through an index tensor, so a batch of B samples from U << B instructions
+never materialises B weight copies.
 """
 
 import math
@@ -37,7 +37,9 @@ class MLPShape:
 
     @property
     def num_parameters(self) -> int:
-        return sum((fan_in + 1) * fan_out for fan_in, fan_out in zip(self.dims[:-1], self.dims[1:], strict=True))
+        return sum(
+            (fan_in + 1) * fan_out for fan_in, fan_out in zip(self.dims[:-1], self.dims[1:], strict=True)
+        )
 
 
 # Per layer: rows of [W | b], shape (U, out_features, in_features + 1). Row-major packing matches the row-wise
@@ -50,7 +52,9 @@ def split_rows(layer_rows: Tensor) -> tuple[Tensor, Tensor]:
     return layer_rows[..., :-1], layer_rows[..., -1]
 
 
-def kaiming_rows(shape: MLPShape, count: int = 1, generator: torch.Generator | None = None) -> GeneratedWeights:
+def kaiming_rows(
+    shape: MLPShape, count: int = 1, generator: torch.Generator | None = None
+) -> GeneratedWeights:
     """Default torch.nn.Linear initialisation, packed as rows; used for learned shared initial weights."""
     rows = []
     for i in range(shape.num_layers):
@@ -61,11 +65,11 @@ def kaiming_rows(shape: MLPShape, count: int = 1, generator: torch.Generator | N
 
 
 def grouped_linear(x: Tensor, weight: Tensor, bias: Tensor, groups: RowGroups | None) -> Tensor:
-    """y[k] = weight[g_k] @ x[k] + bias[g_k] for x (B, in), weight (U, out, in), bias (U, out), where g_k is the set
-    of sample k in `groups` (None: the single set, U = 1).
+    """y[k] = weight[g_k] @ x[k] + bias[g_k] for x (B, in), weight (U, out, in), bias (U, out), where g_k is
+    the set of sample k in `groups` (None: the single set, U = 1).
 
-    Samples are scattered into one block per set (`RowGroups`) and multiplied with one batched matmul, so the cost
-    is that of U dense layers, not of B per-sample weight copies.
+    Samples are scattered into one block per set (`RowGroups`) and multiplied with one batched matmul, so the
+    cost is that of U dense layers, not of B per-sample weight copies.
     """
     if groups is None:
         return F.linear(x, weight[0], bias[0])
@@ -91,11 +95,14 @@ def run_target_mlp(
 def check_weights_match(weights: GeneratedWeights, shape: MLPShape, what: str = "generated weights") -> None:
     """Clear error when weights (e.g. a zoo entry or a decoded latent) do not fit the target architecture."""
     if len(weights) != shape.num_layers:
-        raise ValueError(f"{what}: {len(weights)} layers, expected {shape.num_layers} for MLP dims {shape.dims}")
+        raise ValueError(
+            f"{what}: {len(weights)} layers, expected {shape.num_layers} for MLP dims {shape.dims}"
+        )
     for i, rows in enumerate(weights):
         fan_in, fan_out = shape.layer(i)
         if tuple(rows.shape[-2:]) != (fan_out, fan_in + 1):
             raise ValueError(
-                f"{what}: layer {i} has rows of shape {tuple(rows.shape[-2:])}, expected {(fan_out, fan_in + 1)} "
+                f"{what}: layer {i} has rows of shape {tuple(rows.shape[-2:])}, expected "
+                f"{(fan_out, fan_in + 1)} "
                 f"for MLP dims {shape.dims}"
             )

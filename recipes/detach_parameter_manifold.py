@@ -103,11 +103,15 @@ def manifold_metrics(vectors: np.ndarray, tasks: list[str], kinds: list[str]) ->
     within, across = distances[same & pairs].mean(), distances[~same].mean()
     norm = float(np.linalg.norm(vectors, axis=1).mean())
     return {
-        "n_points": len(labels), "dim": vectors.shape[1], "nn_accuracy": float(correct.mean()),
+        "n_points": len(labels),
+        "dim": vectors.shape[1],
+        "nn_accuracy": float(correct.mean()),
         "nn_accuracy_unseen": float(correct[unseen].mean()) if unseen.any() else None,
-        "within_task_distance": float(within), "across_task_distance": float(across),
+        "within_task_distance": float(within),
+        "across_task_distance": float(across),
         "across_over_within": float(across / within) if within > 0 else float("inf"),
-        "mean_norm": norm, "across_over_norm": float(across / norm) if norm > 0 else 0.0,
+        "mean_norm": norm,
+        "across_over_norm": float(across / norm) if norm > 0 else 0.0,
     }
 
 
@@ -137,9 +141,15 @@ def plot(panels: list[dict], points: Points, output: Path) -> None:
         for kind in KINDS:
             rows = [i for i, k in enumerate(points.kinds) if k == kind]
             big = kind == "instruction"
-            axis.scatter(xy[rows, 0], xy[rows, 1], c=[colour_of[points.tasks[i]] for i in rows],
-                         marker=MARKERS[kind], s=90 if big else 25, edgecolors="black" if big else "none",
-                         linewidths=0.5)
+            axis.scatter(
+                xy[rows, 0],
+                xy[rows, 1],
+                c=[colour_of[points.tasks[i]] for i in rows],
+                marker=MARKERS[kind],
+                s=90 if big else 25,
+                edgecolors="black" if big else "none",
+                linewidths=0.5,
+            )
         accuracy = panel["metrics"]["nn_accuracy"]
         axis.set_title(f"{panel['label']}\n1-NN task accuracy {100 * accuracy:.0f}%", fontsize=10)
         axis.set_xticks([])
@@ -188,33 +198,52 @@ def main() -> None:
         if policy.config.text_encoder not in encoders:
             encoders.add(policy.config.text_encoder)
             vectors = text_embeddings(policy, points.texts)
-            panels.append({"label": f"text embedding ({policy.config.text_encoder})", "checkpoint": None,
-                           "vectors": vectors})
+            panels.append(
+                {
+                    "label": f"text embedding ({policy.config.text_encoder})",
+                    "checkpoint": None,
+                    "vectors": vectors,
+                }
+            )
         label = args.labels[index] if args.labels else f"{describe(policy)} ({run_name(Path(path))})"
         vectors = flat_weights(policy, points.texts)
         panels.append({"label": label, "checkpoint": str(path), "vectors": vectors})
 
-    print(f"{len(points.texts)} instructions of {len(set(points.tasks))} tasks ({args.paraphrases}: "
-          "instruction, train and unseen paraphrases)")
-    print(f"{'':<44} {'1-NN acc':>8} {'unseen':>7} {'within':>10} {'across':>10} {'across/within':>13} "
-          f"{'across/|w|':>10}")
+    print(
+        f"{len(points.texts)} instructions of {len(set(points.tasks))} tasks ({args.paraphrases}: "
+        "instruction, train and unseen paraphrases)"
+    )
+    print(
+        f"{'':<44} {'1-NN acc':>8} {'unseen':>7} {'within':>10} {'across':>10} {'across/within':>13} "
+        f"{'across/|w|':>10}"
+    )
     for panel in panels:
         vectors = panel.pop("vectors")
         panel["metrics"] = metrics = manifold_metrics(vectors, points.tasks, points.kinds)
         panel["xy"] = tsne(vectors, args.perplexity, args.seed).tolist()
         unseen = metrics["nn_accuracy_unseen"]
         unseen = "" if unseen is None else f"{100 * unseen:.1f}%"
-        print(f"{panel['label']:<44} {100 * metrics['nn_accuracy']:>7.1f}% {unseen:>7} "
-              f"{metrics['within_task_distance']:>10.4g} {metrics['across_task_distance']:>10.4g} "
-              f"{metrics['across_over_within']:>13.3f} {metrics['across_over_norm']:>10.3g}")
+        print(
+            f"{panel['label']:<44} {100 * metrics['nn_accuracy']:>7.1f}% {unseen:>7} "
+            f"{metrics['within_task_distance']:>10.4g} {metrics['across_task_distance']:>10.4g} "
+            f"{metrics['across_over_within']:>13.3f} {metrics['across_over_norm']:>10.3g}"
+        )
     plot(panels, points, args.output)
     summary = args.output.with_suffix(".json")
-    summary.write_text(json.dumps({
-        "paraphrases": args.paraphrases, "tasks": list(dict.fromkeys(points.tasks)),
-        "points": [{"text": text, "task": task, "kind": kind}
-                   for text, task, kind in zip(points.texts, points.tasks, points.kinds, strict=True)],
-        "panels": panels,
-    }, indent=1))
+    summary.write_text(
+        json.dumps(
+            {
+                "paraphrases": args.paraphrases,
+                "tasks": list(dict.fromkeys(points.tasks)),
+                "points": [
+                    {"text": text, "task": task, "kind": kind}
+                    for text, task, kind in zip(points.texts, points.tasks, points.kinds, strict=True)
+                ],
+                "panels": panels,
+            },
+            indent=1,
+        )
+    )
     print(f"wrote {args.output} and {summary}")
 
 

@@ -3,12 +3,12 @@
     python recipes/detach_results.py docs/results/detach_mt10_state [--methods detach_t3 monolithic ...] \
         [--page docs/results/detach_mt10.md]
 
-Reads `<results>/<method>/seed<k>/eval_info.json` (what recipes/detach_mt10.sh and detach_fewshot.sh commit), and
-prints one markdown
-table: per method the seeds, the success rate over all tasks (mean +- std over seeds) and each task's success rate
-(mean over seeds). Methods are printed in the order given (default: the recipe's order, then any others found).
-With --page, the table also replaces the one between the page's `<!-- table: <results> -->` and `<!-- end table -->`
-lines (tests/test_result_printers.py checks that every such block is what this prints).
+Reads `<results>/<method>/seed<k>/eval_info.json` (what recipes/detach_mt10.sh and detach_fewshot.sh commit),
+and prints one markdown
+table: per method the seeds, the success rate over all tasks (mean +- std over seeds) and each task's success
+rate (mean over seeds). Methods are printed in the order given (default: the recipe's order, then any others
+found). With --page, the table also replaces the one between the page's `<!-- table: <results> -->` and `<!--
+end table -->` lines (tests/test_result_printers.py checks that every such block is what this prints).
 """
 
 import argparse
@@ -16,13 +16,31 @@ from pathlib import Path
 
 from lerobot_hyper.eval_results import mean_and_std, overall_success_rate, seed_results, update_page_table
 
-METHOD_ORDER = ("detach_t3", "detach_t1", "win_only", "no_win", "hyperzero", "monolithic", "act",
-                "detach_adapted", "detach_zero_shot", "detach_scratch", "monolithic_adapted")
+METHOD_ORDER = (
+    "detach_t3",
+    "detach_t1",
+    "win_only",
+    "no_win",
+    "hyperzero",
+    "monolithic",
+    "act",
+    "detach_adapted",
+    "detach_zero_shot",
+    "detach_scratch",
+    "monolithic_adapted",
+)
 METHOD_NAMES = {
-    "detach_t3": "detach (WIN + T=3)", "detach_t1": "detach (WIN + T=1)", "win_only": "WIN only (T=0)",
-    "no_win": "w/o WIN (T=3)", "hyperzero": "HyperZero", "monolithic": "monolithic (fused language)",
-    "act": "ACT (no language)", "detach_adapted": "detach adapted (K demos)", "detach_zero_shot": "detach zero-shot",
-    "detach_scratch": "target MLP from scratch (K demos)", "monolithic_adapted": "monolithic fine-tuned (K demos)",
+    "detach_t3": "detach (WIN + T=3)",
+    "detach_t1": "detach (WIN + T=1)",
+    "win_only": "WIN only (T=0)",
+    "no_win": "w/o WIN (T=3)",
+    "hyperzero": "HyperZero",
+    "monolithic": "monolithic (fused language)",
+    "act": "ACT (no language)",
+    "detach_adapted": "detach adapted (K demos)",
+    "detach_zero_shot": "detach zero-shot",
+    "detach_scratch": "target MLP from scratch (K demos)",
+    "monolithic_adapted": "monolithic fine-tuned (K demos)",
 }
 
 
@@ -32,8 +50,13 @@ def results_table(results: Path, methods: list[str] | None = None) -> str:
         raise FileNotFoundError(f"No <method>/seed<k>/eval_info.json under {results}.")
     methods = methods or [m for m in METHOD_ORDER if m in found] + [m for m in found if m not in METHOD_ORDER]
     runs = {method: seed_results(results / method) for method in methods}
-    tasks = list(dict.fromkeys(t.group for seeds in runs.values() for outcomes in seeds.values() for t in outcomes))
-    lines = ["| method | seeds | all tasks (%) | " + " | ".join(tasks) + " |", "|---|---|---|" + "---|" * len(tasks)]
+    tasks = list(
+        dict.fromkeys(t.group for seeds in runs.values() for outcomes in seeds.values() for t in outcomes)
+    )
+    lines = [
+        "| method | seeds | all tasks (%) | " + " | ".join(tasks) + " |",
+        "|---|---|---|" + "---|" * len(tasks),
+    ]
     for method, seeds in runs.items():
         if not seeds:
             lines.append(f"| {METHOD_NAMES.get(method, method)} | 0 | not evaluated |" + " |" * len(tasks))
@@ -43,16 +66,25 @@ def results_table(results: Path, methods: list[str] | None = None) -> str:
         for task in tasks:
             rates = [t.success_rate for outcomes in seeds.values() for t in outcomes if t.group == task]
             per_task.append(f"{mean_and_std(rates)[0]:.0f}" if rates else "-")
-        lines.append(f"| {METHOD_NAMES.get(method, method)} | {len(seeds)} | {mean:.1f} +- {std:.1f} | "
-                     + " | ".join(per_task) + " |")
-    episodes = sorted({len(t.successes) for seeds in runs.values() for outcomes in seeds.values() for t in outcomes})
-    lines.append(f"\nlerobot-eval success rates, mean +- std over seeds (per task: mean over seeds), "
-                 f"{'/'.join(map(str, episodes))} episodes per task and seed; from {results}.")
+        lines.append(
+            f"| {METHOD_NAMES.get(method, method)} | {len(seeds)} | {mean:.1f} +- {std:.1f} | "
+            + " | ".join(per_task)
+            + " |"
+        )
+    episodes = sorted(
+        {len(t.successes) for seeds in runs.values() for outcomes in seeds.values() for t in outcomes}
+    )
+    lines.append(
+        f"\nlerobot-eval success rates, mean +- std over seeds (per task: mean over seeds), "
+        f"{'/'.join(map(str, episodes))} episodes per task and seed; from {results}."
+    )
     return "\n".join(lines)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("results", type=Path)
     parser.add_argument("--methods", nargs="+")
     parser.add_argument("--page", type=Path, help="a docs page whose table of these results is replaced")

@@ -1,16 +1,20 @@
 """The references Gen-HypRL's Cheetah-Vel policies are compared with, run at the test velocities in MuJoCo:
 
-* nearest-zoo: every zoo policy of the training velocity nearest to the test velocity (the best a lookup in the zoo
+* nearest-zoo: every zoo policy of the training velocity nearest to the test velocity (the best a lookup in
+the zoo
   does without a generator);
-* teacher: the zoo's shared SAC warm start (`lerobot-hyper-zoo --sac_warm_start_steps`) with its velocity input set
+* teacher: the zoo's shared SAC warm start (`lerobot-hyper-zoo --sac_warm_start_steps`) with its velocity
+input set
   to the test velocity. Every zoo policy is this teacher specialised to one training velocity and trained on a
-  little, so interpolating between zoo policies is close to linear by construction, and the teacher is the upper
-  reference: a generator of those policies matching it interpolates as well as the teacher itself generalises.
+  little, so interpolating between zoo policies is close to linear by construction, and the teacher is the
+  upper reference: a generator of those policies matching it interpolates as well as the teacher itself
+  generalises.
 
 Writes JSON for recipes/gen_hyprl_tables.py: {"tasks": {"task_<i>": {"velocity", "returns": [...], ...}}}.
 
     python recipes/gen_hyprl_cheetah_vel_baselines.py nearest_zoo --zoo=outputs/gen_hyprl_cheetah_vel/zoo \
-        --train=train_10 --test 2 7 15 23 26 --output=outputs/gen_hyprl_cheetah_vel/baselines/train_10/nearest_zoo.json
+        --train=train_10 --test 2 7 15 23 26
+        --output=outputs/gen_hyprl_cheetah_vel/baselines/train_10/nearest_zoo.json
     python recipes/gen_hyprl_cheetah_vel_baselines.py teacher --zoo=outputs/gen_hyprl_cheetah_vel/zoo \
         --test 2 7 15 23 26 --episodes=20 --output=outputs/gen_hyprl_cheetah_vel/baselines/teacher.json
 """
@@ -36,7 +40,8 @@ def evaluator(zoo: PolicyZoo, episodes: int, seed: int) -> ZooEvaluator:
 
 
 def nearest_zoo_returns(zoo: PolicyZoo, train: str, test: list[int], episodes: int, seed: int) -> dict:
-    """Per test task: the nearest training task and the return of each of its zoo policies at the test velocity."""
+    """Per test task: the nearest training task and the return of each of its zoo policies at the test
+    velocity."""
     train_tasks = resolve_task_indices(train)
     measure = evaluator(zoo, episodes, seed)
     results = {}
@@ -44,11 +49,16 @@ def nearest_zoo_returns(zoo: PolicyZoo, train: str, test: list[int], episodes: i
         for index in test:
             nearest = min(train_tasks, key=lambda i: abs(VELOCITIES[i] - VELOCITIES[index]))
             entries = zoo.entries_for(instruction_for_velocity(VELOCITIES[nearest]))
-            weights = [torch.cat(layer) for layer in zip(*(zoo.load_weights(e) for e in entries), strict=True)]
+            weights = [
+                torch.cat(layer) for layer in zip(*(zoo.load_weights(e) for e in entries), strict=True)
+            ]
             measured = measure.measure(instruction_for_velocity(VELOCITIES[index]), weights)
-            results[f"task_{index}"] = {"velocity": VELOCITIES[index], "nearest_task": nearest,
-                                        "nearest_velocity": VELOCITIES[nearest],
-                                        "returns": [m.mean_return for m in measured]}
+            results[f"task_{index}"] = {
+                "velocity": VELOCITIES[index],
+                "nearest_task": nearest,
+                "nearest_velocity": VELOCITIES[nearest],
+                "returns": [m.mean_return for m in measured],
+            }
     finally:
         measure.close()
     return results
@@ -66,16 +76,23 @@ def teacher_returns(zoo: PolicyZoo, test: list[int], episodes: int, seed: int) -
     try:
         for index in test:
             weights = teacher_policy_at(folder, VELOCITIES[index])
-            copies = [layer.expand(episodes, -1, -1) for layer in weights]  # one sub-env per episode, seeds differ
+            copies = [
+                layer.expand(episodes, -1, -1) for layer in weights
+            ]  # one sub-env per episode, seeds differ
             measured = measure.measure(instruction_for_velocity(VELOCITIES[index]), copies)
-            results[f"task_{index}"] = {"velocity": VELOCITIES[index], "returns": [m.mean_return for m in measured]}
+            results[f"task_{index}"] = {
+                "velocity": VELOCITIES[index],
+                "returns": [m.mean_return for m in measured],
+            }
     finally:
         measure.close()
     return results
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("baseline", choices=("nearest_zoo", "teacher"))
     parser.add_argument("--zoo", required=True)
     parser.add_argument("--train", help="nearest_zoo: the training split (or task indices) the generator saw")
@@ -92,10 +109,14 @@ def main():
     else:
         tasks = teacher_returns(zoo, args.test, args.episodes, args.seed)
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps({"baseline": args.baseline, "train": args.train, "tasks": tasks}, indent=2))
+    args.output.write_text(
+        json.dumps({"baseline": args.baseline, "train": args.train, "tasks": tasks}, indent=2)
+    )
     for task, data in tasks.items():
-        print(f"{args.baseline} {task}: mean return {sum(data['returns']) / len(data['returns']):.2f} "
-              f"over {len(data['returns'])}")
+        print(
+            f"{args.baseline} {task}: mean return {sum(data['returns']) / len(data['returns']):.2f} "
+            f"over {len(data['returns'])}"
+        )
 
 
 if __name__ == "__main__":

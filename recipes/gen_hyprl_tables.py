@@ -1,24 +1,28 @@
-"""Every Gen-HypRL results table, rendered from raw results (a recipe's RESULTS folder, or docs/results/gen_hyprl_*/).
+"""Every Gen-HypRL results table, rendered from raw results (a recipe's RESULTS folder, or
+docs/results/gen_hyprl_*/).
 
     python recipes/gen_hyprl_tables.py metaworld docs/results/gen_hyprl_metaworld
     python recipes/gen_hyprl_tables.py cheetah_vel docs/results/gen_hyprl_cheetah_vel
-    python recipes/gen_hyprl_tables.py collect --domain=metaworld --out=outputs/gen_hyprl_metaworld --results=<folder>
+    python recipes/gen_hyprl_tables.py collect --domain=metaworld --out=outputs/gen_hyprl_metaworld
+    --results=<folder>
 
-A results folder holds what the recipes (recipes/gen_hyprl_metaworld.sh, recipes/gen_hyprl_cheetah_vel.sh) wrote:
+A results folder holds what the recipes (recipes/gen_hyprl_metaworld.sh, recipes/gen_hyprl_cheetah_vel.sh)
+wrote:
 
     settings.json                     the recipe's sizes (POLICIES: sampled policies per task, ...)
     zoo_summary.json                  the zoo's policies per task and what lerobot-hyper-zoo measured of each
-    runs/[<split>/]<method>/seed<k>/eval/<eval split>/<hypformer|generator>/eval_info.json   lerobot-eval's own
+    runs/[<split>/]<method>/seed<k>/eval/<eval split>/<hypformer|generator>/eval_info.json   lerobot-eval's
+    own
                                       file, without its video_paths (the videos stay in the run's folder)
     runs/<method>/seed<k>/latent_pca.json                         Meta-World: recipes/gen_hyprl_latent_pca.py
     baselines/teacher.json, baselines/<split>/nearest_zoo.json    Cheetah-Vel:
                                                                   recipes/gen_hyprl_cheetah_vel_baselines.py
 
-Evaluation episode e of a task ran sampled policy e mod POLICIES (one episode each): each policy's score is its mean
-over its episodes; per task we report the mean over the sampled policies and the mean of the best 5 and best 10
-(the paper's top-5 / top-10: picked by these same rollouts, so optimistic). Seeds are whole reruns (zoo shared);
-tables give the mean over seeds and, after ±, their sample standard deviation. The paper's own numbers are printed
-beside ours for reference (its Tables 1-4).
+Evaluation episode e of a task ran sampled policy e mod POLICIES (one episode each): each policy's score is
+its mean over its episodes; per task we report the mean over the sampled policies and the mean of the best 5
+and best 10 (the paper's top-5 / top-10: picked by these same rollouts, so optimistic). Seeds are whole reruns
+(zoo shared); tables give the mean over seeds and, after ±, their sample standard deviation. The paper's own
+numbers are printed beside ours for reference (its Tables 1-4).
 """
 
 import argparse
@@ -35,26 +39,47 @@ TOP_K = (5, 10)
 STATS = ("mean", *(f"top-{k}" for k in TOP_K))
 VARIANTS = {"hypformer": "HypFormer", "generator": "w/o HypFormer"}
 
-# The paper's reported numbers (Gen-HypRL, Tables 1-4), for comparison only: task -> (MAA, w/o HypFormer, HypFormer).
-PAPER_SEEN = {"window-open-v3": (33, 51, 64), "door-open-v3": (27, 35, 62), "drawer-open-v3": (42, 40, 78),
-              "dial-turn-v3": (23, 36, 48), "plate-slide-v3": (45, 66, 88), "button-press-v3": (32, 38, 58),
-              "handle-press-v3": (50, 62, 82), "faucet-close-v3": (45, 77, 82)}
-PAPER_UNSEEN = {"drawer-close-v3": (55, 53, 80), "handle-press-side-v3": (4, 6, 0), "door-lock-v3": (13, 6, 6),
-                "window-close-v3": (10, 0, 12), "reach-wall-v3": (13, 6, 10), "coffee-button-v3": (8, 3, 9),
-                "button-press-wall-v3": (11, 2, 14), "faucet-open-v3": (16, 21, 27)}
+# The paper's reported numbers (Gen-HypRL, Tables 1-4), for comparison only: task -> (MAA, w/o HypFormer,
+# HypFormer).
+PAPER_SEEN = {
+    "window-open-v3": (33, 51, 64),
+    "door-open-v3": (27, 35, 62),
+    "drawer-open-v3": (42, 40, 78),
+    "dial-turn-v3": (23, 36, 48),
+    "plate-slide-v3": (45, 66, 88),
+    "button-press-v3": (32, 38, 58),
+    "handle-press-v3": (50, 62, 82),
+    "faucet-close-v3": (45, 77, 82),
+}
+PAPER_UNSEEN = {
+    "drawer-close-v3": (55, 53, 80),
+    "handle-press-side-v3": (4, 6, 0),
+    "door-lock-v3": (13, 6, 6),
+    "window-close-v3": (10, 0, 12),
+    "reach-wall-v3": (13, 6, 10),
+    "coffee-button-v3": (8, 3, 9),
+    "button-press-wall-v3": (11, 2, 14),
+    "faucet-open-v3": (16, 21, 27),
+}
 PAPER_TABLE_AVERAGES = {"seen": (36, 51, 70.3), "unseen": (16.25, 12.13, 19.8)}  # Tables 1 and 3, as printed
 PAPER_AVERAGES = {  # Table 2: (seen, unseen)
-    ("w/o HypFormer", "mean"): (51, 12.13), ("HypFormer", "mean"): (70.3, 19.8),
-    ("w/o HypFormer", "top-10"): (100, 54.38), ("HypFormer", "top-10"): (100, 80.63),
-    ("w/o HypFormer", "top-5"): (100, 75.1), ("HypFormer", "top-5"): (100, 87.5),
+    ("w/o HypFormer", "mean"): (51, 12.13),
+    ("HypFormer", "mean"): (70.3, 19.8),
+    ("w/o HypFormer", "top-10"): (100, 54.38),
+    ("HypFormer", "top-10"): (100, 80.63),
+    ("w/o HypFormer", "top-5"): (100, 75.1),
+    ("HypFormer", "top-5"): (100, 87.5),
 }
 PAPER_CHEETAH = {35: -29.6, 10: -33.44}  # Table 4, Gen-HypRL w/o HypFormer by number of training velocities
 
 
-# ---- reading ---------------------------------------------------------------------------------------------------
+# ---- reading
+# ---------------------------------------------------------------------------------------------------
 def episode_scores(info_path: Path, metric: str) -> dict[str, list[float]]:
-    """Per task, lerobot-eval's per-episode scores (success in %, or return) in episode order. A task is keyed by
-    its task group (a Meta-World task) or, where one group holds several tasks (Cheetah-Vel), task_<task_id>."""
+    """Per task, lerobot-eval's per-episode scores (success in %, or return) in episode order. A task is keyed
+    by its task group (a Meta-World task) or, where one group holds several tasks (Cheetah-Vel),
+    task_<task_id>.
+    """
     tasks = read_eval_info(info_path)
     groups = [task.group for task in tasks]
     scores: dict[str, list[float]] = {}
@@ -84,7 +109,9 @@ class Results:
     def __init__(self, root: Path):
         self.root = Path(root)
         if not (self.root / "settings.json").is_file():
-            raise SystemExit(f"{self.root} holds no settings.json: not a Gen-HypRL results folder (see --help).")
+            raise SystemExit(
+                f"{self.root} holds no settings.json: not a Gen-HypRL results folder (see --help)."
+            )
         self.settings = json.loads((self.root / "settings.json").read_text())
         self.policies = int(self.settings["POLICIES"])
         zoo = self.root / "zoo_summary.json"
@@ -98,7 +125,9 @@ class Results:
         found = [p.name for p in under.iterdir() if p.is_dir()] if under.is_dir() else []
         return sorted(found, key=lambda m: (order.index(m) if m in order else len(order), m))
 
-    def task_stats(self, run: Path, eval_split: str, variant: str, metric: str) -> dict[str, dict[str, list[float]]]:
+    def task_stats(
+        self, run: Path, eval_split: str, variant: str, metric: str
+    ) -> dict[str, dict[str, list[float]]]:
         """{task: {stat: [value per seed]}} of one (split, method) run folder."""
         table: dict[str, dict[str, list[float]]] = {}
         for seed in self.seeds(run):
@@ -138,9 +167,12 @@ def print_settings(results: Results) -> None:
     print("Settings: " + ", ".join(f"{k}={v}" for k, v in results.settings.items()))
     if results.zoo:
         total = sum(task["policies"] for task in results.zoo["tasks"].values())
-        print(f"Zoo: {total} policies, MLP {results.zoo['architecture']['dims']} on "
-              f"{results.zoo['architecture']['state_keys']}, each with {results.zoo['rollouts_per_policy']} own "
-              "rollout(s)")
+        print(
+            f"Zoo: {total} policies, MLP {results.zoo['architecture']['dims']} on "
+            f"{results.zoo['architecture']['state_keys']}, each with {results.zoo['rollouts_per_policy']} "
+            "own "
+            "rollout(s)"
+        )
 
 
 def zoo_table(results: Results, metric: str) -> None:
@@ -150,14 +182,24 @@ def zoo_table(results: Results, metric: str) -> None:
     rows = []
     for task, data in sorted(results.zoo["tasks"].items(), key=lambda item: natural_order(item[0])):
         values = [v * scale for v in data[field] if v is not None]
-        rows.append([task, str(data["policies"]), f"{np.mean(values):.2f}" if values else "-",
-                     f"{np.max(values):.2f}" if values else "-"])
+        rows.append(
+            [
+                task,
+                str(data["policies"]),
+                f"{np.mean(values):.2f}" if values else "-",
+                f"{np.max(values):.2f}" if values else "-",
+            ]
+        )
     unit = "success %" if metric == "success" else "return"
-    print_table(f"The zoo, measured by lerobot-hyper-zoo ({unit}, one episode per policy)",
-                ["task", "policies", "mean", "best"], rows)
+    print_table(
+        f"The zoo, measured by lerobot-hyper-zoo ({unit}, one episode per policy)",
+        ["task", "policies", "mean", "best"],
+        rows,
+    )
 
 
-# ---- Meta-World ------------------------------------------------------------------------------------------------
+# ---- Meta-World
+# ------------------------------------------------------------------------------------------------
 def metaworld(results: Results) -> None:
     print_settings(results)
     zoo_table(results, "success")
@@ -172,8 +214,13 @@ def metaworld(results: Results) -> None:
         stats = {variant: results.task_stats(runs / main, split, variant, "success") for variant in VARIANTS}
         summaries[(main, split)] = stats
         tasks = sorted({t for s in stats.values() for t in s})
-        header = ["task (success %)", *(f"{VARIANTS[v]} mean" for v in VARIANTS), "paper HypFormer",
-                  "paper w/o HypFormer", "paper MAA"]
+        header = [
+            "task (success %)",
+            *(f"{VARIANTS[v]} mean" for v in VARIANTS),
+            "paper HypFormer",
+            "paper w/o HypFormer",
+            "paper MAA",
+        ]
         rows = []
         for task in [*tasks, "**average**"]:
             if task == "**average**":
@@ -183,10 +230,13 @@ def metaworld(results: Results) -> None:
                 ours = [cell(stats[v].get(task, {}).get("mean")) for v in VARIANTS]
                 maa, without, with_hypformer = paper.get(task, ("-", "-", "-"))
             rows.append([task, *ours, str(with_hypformer), str(without), str(maa)])
-        title = ("Seen tasks (paper Table 1)" if split == "seen" else "Unseen tasks, zero-shot (paper Table 3)")
+        title = "Seen tasks (paper Table 1)" if split == "seen" else "Unseen tasks, zero-shot (paper Table 3)"
         print_table(f"{title}: method `{main}`, {results.policies} sampled policies per task", header, rows)
 
-    header = ["method", *(f"{split} {VARIANTS[v]} {stat}" for split in splits for v in VARIANTS for stat in STATS)]
+    header = [
+        "method",
+        *(f"{split} {VARIANTS[v]} {stat}" for split in splits for v in VARIANTS for stat in STATS),
+    ]
     rows = []
     for method in methods:
         row = [f"`{method}`"]
@@ -195,10 +245,23 @@ def metaworld(results: Results) -> None:
                 stats = results.task_stats(runs / method, split, variant, "success")
                 row += [cell(averages(stats, stat)) for stat in STATS]
         rows.append(row)
-    rows.append(["paper", *(str(PAPER_AVERAGES[(VARIANTS[v], stat)][column]) for column in (0, 1) for v in VARIANTS
-                            for stat in STATS)])
-    print_table("Average success % over tasks, every method (paper Table 2; `before`: --policy.pairing=task on "
-                "the demos, h alone, the authors' MSE term)", header, rows)
+    rows.append(
+        [
+            "paper",
+            *(
+                str(PAPER_AVERAGES[(VARIANTS[v], stat)][column])
+                for column in (0, 1)
+                for v in VARIANTS
+                for stat in STATS
+            ),
+        ]
+    )
+    print_table(
+        "Average success % over tasks, every method (paper Table 2; `before`: --policy.pairing=task on "
+        "the demos, h alone, the authors' MSE term)",
+        header,
+        rows,
+    )
     latent_pca_table(results, methods)
 
 
@@ -215,14 +278,26 @@ def latent_pca_table(results: Results, methods: list[str]) -> None:
                     per_task.setdefault(task, {}).setdefault(name, []).append(row[name]["own_task_rate"])
                 per_task[task].setdefault("chance", []).append(row["HypLatent"]["chance_rate"])
         for task, values in per_task.items():
-            rows.append([f"`{method}`", task, cell(values["HypLatent"]), cell(values["HypFormer"]),
-                         cell(values["chance"])])
+            rows.append(
+                [
+                    f"`{method}`",
+                    task,
+                    cell(values["HypLatent"]),
+                    cell(values["HypFormer"]),
+                    cell(values["chance"]),
+                ]
+            )
     if rows:
-        print_table("Generated latents nearest to their own task's zoo latents (fraction; the paper's Fig. 4 as a "
-                    "number)", ["method", "task", "HypLatent", "HypFormer", "chance"], rows)
+        print_table(
+            "Generated latents nearest to their own task's zoo latents (fraction; the paper's Fig. 4 as a "
+            "number)",
+            ["method", "task", "HypLatent", "HypFormer", "chance"],
+            rows,
+        )
 
 
-# ---- Cheetah-Vel -----------------------------------------------------------------------------------------------
+# ---- Cheetah-Vel
+# -----------------------------------------------------------------------------------------------
 def baseline_returns(path: Path) -> dict[str, list[float]]:
     return {task: data["returns"] for task, data in json.loads(path.read_text())["tasks"].items()}
 
@@ -243,41 +318,81 @@ def cheetah_vel(results: Results) -> None:
     nearest_path = results.root / "baselines" / largest / "nearest_zoo.json"
     nearest = baseline_returns(nearest_path) if nearest_path.is_file() else {}
     tasks = sorted({t for s in stats.values() for t in s}, key=natural_order)
-    header = ["test velocity (return)", *(f"{VARIANTS[v]} {s}" for v in VARIANTS for s in ("mean", "top-5")),
-              "nearest-zoo mean", "nearest-zoo best", "teacher"]
+    header = [
+        "test velocity (return)",
+        *(f"{VARIANTS[v]} {s}" for v in VARIANTS for s in ("mean", "top-5")),
+        "nearest-zoo mean",
+        "nearest-zoo best",
+        "teacher",
+    ]
     rows = []
     for task in tasks:
         row = [task, *(cell(stats[v].get(task, {}).get(s)) for v in VARIANTS for s in ("mean", "top-5"))]
-        row += [cell([float(np.mean(nearest[task]))]) if task in nearest else "-",
-                cell([float(np.max(nearest[task]))]) if task in nearest else "-",
-                cell([float(np.mean(teacher[task]))]) if task in teacher else "-"]
+        row += [
+            cell([float(np.mean(nearest[task]))]) if task in nearest else "-",
+            cell([float(np.max(nearest[task]))]) if task in nearest else "-",
+            cell([float(np.mean(teacher[task]))]) if task in teacher else "-",
+        ]
         rows.append(row)
-    rows.append(["**average**", *(cell(averages(stats[v], s)) for v in VARIANTS for s in ("mean", "top-5")),
-                 *baseline_averages(nearest, tasks), baseline_averages(teacher, tasks)[0]])
-    print_table(f"Test velocities, {split_size(largest)} training velocities (`{largest}`), method `{main}`: "
-                "the teacher is the warm start every zoo policy was specialised from, run at the test velocity",
-                header, rows)
+    rows.append(
+        [
+            "**average**",
+            *(cell(averages(stats[v], s)) for v in VARIANTS for s in ("mean", "top-5")),
+            *baseline_averages(nearest, tasks),
+            baseline_averages(teacher, tasks)[0],
+        ]
+    )
+    print_table(
+        f"Test velocities, {split_size(largest)} training velocities (`{largest}`), method `{main}`: "
+        "the teacher is the warm start every zoo policy was specialised from, run at the test velocity",
+        header,
+        rows,
+    )
 
-    header = ["training velocities", *(f"{VARIANTS[v]} mean" for v in VARIANTS), "nearest-zoo mean", "teacher",
-              "paper w/o HypFormer"]
+    header = [
+        "training velocities",
+        *(f"{VARIANTS[v]} mean" for v in VARIANTS),
+        "nearest-zoo mean",
+        "teacher",
+        "paper w/o HypFormer",
+    ]
     rows = []
     for split in splits:
         split_stats = {v: results.task_stats(runs / split / main, "test", v, "return") for v in VARIANTS}
         split_nearest_path = results.root / "baselines" / split / "nearest_zoo.json"
         split_nearest = baseline_returns(split_nearest_path) if split_nearest_path.is_file() else {}
-        rows.append([f"{split_size(split)} (`{split}`)", *(cell(averages(split_stats[v], "mean")) for v in VARIANTS),
-                     baseline_averages(split_nearest, tasks)[0], baseline_averages(teacher, tasks)[0],
-                     str(PAPER_CHEETAH.get(split_size(split), "-"))])
-    print_table(f"Average return on the test velocities by number of training velocities (paper Table 4), method "
-                f"`{main}`", header, rows)
+        rows.append(
+            [
+                f"{split_size(split)} (`{split}`)",
+                *(cell(averages(split_stats[v], "mean")) for v in VARIANTS),
+                baseline_averages(split_nearest, tasks)[0],
+                baseline_averages(teacher, tasks)[0],
+                str(PAPER_CHEETAH.get(split_size(split), "-")),
+            ]
+        )
+    print_table(
+        f"Average return on the test velocities by number of training velocities (paper Table 4), method "
+        f"`{main}`",
+        header,
+        rows,
+    )
 
     header = ["method", *(f"{VARIANTS[v]} {s}" for v in VARIANTS for s in ("mean", "top-5"))]
     rows = []
     for method in methods:
         method_stats = {v: results.task_stats(runs / largest / method, "test", v, "return") for v in VARIANTS}
-        rows.append([f"`{method}`", *(cell(averages(method_stats[v], s)) for v in VARIANTS for s in ("mean", "top-5"))])
-    print_table(f"Average return on the test velocities, every method (`{largest}`; `before`: "
-                "--policy.pairing=task and the authors' MSE term)", header, rows)
+        rows.append(
+            [
+                f"`{method}`",
+                *(cell(averages(method_stats[v], s)) for v in VARIANTS for s in ("mean", "top-5")),
+            ]
+        )
+    print_table(
+        f"Average return on the test velocities, every method (`{largest}`; `before`: "
+        "--policy.pairing=task and the authors' MSE term)",
+        header,
+        rows,
+    )
 
 
 def split_size(split: str) -> int:
@@ -291,25 +406,51 @@ def baseline_averages(returns: dict[str, list[float]], tasks: list[str]) -> list
     present = [t for t in tasks if t in returns]
     if not present:
         return ["-", "-"]
-    return [f"{np.mean([np.mean(returns[t]) for t in present]):.2f}",
-            f"{np.mean([np.max(returns[t]) for t in present]):.2f}"]
+    return [
+        f"{np.mean([np.mean(returns[t]) for t in present]):.2f}",
+        f"{np.mean([np.max(returns[t]) for t in present]):.2f}",
+    ]
 
 
-# ---- collecting a recipe's outputs -----------------------------------------------------------------------------
+# ---- collecting a recipe's outputs
+# -----------------------------------------------------------------------------
 def zoo_summary(zoo_dir: Path) -> dict:
     manifest = json.loads((zoo_dir / "manifest.json").read_text())
     tasks: dict[str, dict] = {}
     for entry in manifest["entries"]:
-        task = tasks.setdefault(entry["task"], {"instruction": entry["instruction"], "policies": 0, "success": [],
-                                                "mean_return": [], "task_parameter": entry["task_parameter"]})
+        task = tasks.setdefault(
+            entry["task"],
+            {
+                "instruction": entry["instruction"],
+                "policies": 0,
+                "success": [],
+                "mean_return": [],
+                "task_parameter": entry["task_parameter"],
+            },
+        )
         task["policies"] += 1
         task["success"].append(entry["success"])
         task["mean_return"].append(entry["mean_return"])
     build = json.loads((zoo_dir / "build.json").read_text()) if (zoo_dir / "build.json").is_file() else {}
     rollouts = {len(entry.get("rollout_episodes", [])) for entry in manifest["entries"]}
-    return {"architecture": manifest["architecture"], "rollouts_per_policy": max(rollouts), "tasks": tasks,
-            "build": {k: build.get(k) for k in ("source", "steps", "save_from_step", "save_every", "seeds_per_task",
-                                                 "sac_warm_start_steps", "post_success_steps", "hidden_dim")}}
+    return {
+        "architecture": manifest["architecture"],
+        "rollouts_per_policy": max(rollouts),
+        "tasks": tasks,
+        "build": {
+            k: build.get(k)
+            for k in (
+                "source",
+                "steps",
+                "save_from_step",
+                "save_every",
+                "seeds_per_task",
+                "sac_warm_start_steps",
+                "post_success_steps",
+                "hidden_dim",
+            )
+        },
+    }
 
 
 def without_video_paths(data):
@@ -324,7 +465,12 @@ def collect(domain: str, out: Path, results: Path, settings: list[str]) -> None:
     """Copy a recipe's raw results (eval_info.json, latent_pca.json, baselines) into `results`, with the zoo's
     summary and the recipe's settings."""
     results.mkdir(parents=True, exist_ok=True)
-    patterns = ["runs/**/eval_info.json", "runs/**/latent_pca.json", "runs/**/latent_pca_*.png", "baselines/**/*.json"]
+    patterns = [
+        "runs/**/eval_info.json",
+        "runs/**/latent_pca.json",
+        "runs/**/latent_pca_*.png",
+        "baselines/**/*.json",
+    ]
     for pattern in patterns:
         for path in out.glob(pattern):
             target = results / path.relative_to(out)
@@ -340,7 +486,9 @@ def collect(domain: str, out: Path, results: Path, settings: list[str]) -> None:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     commands = parser.add_subparsers(dest="command", required=True)
     for name in ("metaworld", "cheetah_vel"):
         commands.add_parser(name).add_argument("results", type=Path)

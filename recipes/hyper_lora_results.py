@@ -6,11 +6,12 @@
 Reads what recipes/hyper_lora_domain_adaptation.sh and recipes/hyper_lora_simpler.sh write:
 `<results>/<base>/<method>/seed<k>/<split>/eval_info.json` (splits: train_tasks, heldout_tasks,
 train_tasks_paraphrased), `<results>/<base>/<method>/seed<k>/trainable_parameters.json`, the learning curve
-`<results>/<base>/<method>/seed<k>/learning_curve/step<N>/eval_info.json` and `<results>/<base>/parameter_match.json`.
-Per base it prints: per method the trainable parameters and the success rate on each split (mean +- std over
-seeds); each task's success rate per method (mean over seeds); the learning curve on the training tasks, from the
-pretrained base at step 0 to the trained adapter; with --plot_dir, the curve as <plot_dir>/<base>_learning_curve.png.
-With --page, the tables also replace those between the page's `<!-- table: <results> -->` and `<!-- end table -->`.
+`<results>/<base>/<method>/seed<k>/learning_curve/step<N>/eval_info.json` and
+`<results>/<base>/parameter_match.json`. Per base it prints: per method the trainable parameters and the
+success rate on each split (mean +- std over seeds); each task's success rate per method (mean over seeds);
+the learning curve on the training tasks, from the pretrained base at step 0 to the trained adapter; with
+--plot_dir, the curve as <plot_dir>/<base>_learning_curve.png. With --page, the tables also replace those
+between the page's `<!-- table: <results> -->` and `<!-- end table -->`.
 """
 
 import argparse
@@ -31,12 +32,21 @@ SPLITS = {
     "train_tasks_paraphrased": "training tasks, unseen paraphrases (%)",
 }
 CURVE_SPLIT = "train_tasks"
-METHOD_ORDER = ("pretrained", "mt_lora_matched", "mt_lora_r48", "hyper_lora_mlp", "hyper_lora_tf",
-                "hyper_lora_tf_dropout")
+METHOD_ORDER = (
+    "pretrained",
+    "mt_lora_matched",
+    "mt_lora_r48",
+    "hyper_lora_mlp",
+    "hyper_lora_tf",
+    "hyper_lora_tf_dropout",
+)
 METHOD_NAMES = {
-    "pretrained": "pretrained (frozen base)", "mt_lora_matched": "MT-LoRA, rank {rank} (parameter-matched)",
-    "mt_lora_r48": "MT-LoRA, rank {rank} (paper)", "hyper_lora_mlp": "Hyper-LoRA, MLP encoder",
-    "hyper_lora_tf": "Hyper-LoRA, Transformer encoder", "hyper_lora_tf_dropout": "Hyper-LoRA, Transformer + dropout",
+    "pretrained": "pretrained (frozen base)",
+    "mt_lora_matched": "MT-LoRA, rank {rank} (parameter-matched)",
+    "mt_lora_r48": "MT-LoRA, rank {rank} (paper)",
+    "hyper_lora_mlp": "Hyper-LoRA, MLP encoder",
+    "hyper_lora_tf": "Hyper-LoRA, Transformer encoder",
+    "hyper_lora_tf_dropout": "Hyper-LoRA, Transformer + dropout",
 }
 PARAMETERS_FILE = "trainable_parameters.json"
 
@@ -62,15 +72,18 @@ def rate_cell(rates: list[float]) -> str:
 
 
 def learning_curve(method_dir: Path, pretrained_dir: Path, seed: str) -> dict[int, float]:
-    """{step: training-task success} of one seed's run: the pretrained base at step 0 (an adapter starts as the
-    identity), the evaluated checkpoints, the trained adapter at its last step."""
+    """{step: training-task success} of one seed's run: the pretrained base at step 0 (an adapter starts as
+    the identity), the evaluated checkpoints, the trained adapter at its last step."""
     curve = {}
     start = pretrained_dir / seed / CURVE_SPLIT / "eval_info.json"
     if start.is_file():
         curve[0] = overall_success_rate(read_eval_info(start))
     for path in method_dir.glob(f"{seed}/learning_curve/step*/eval_info.json"):
         curve[int(path.parent.name.removeprefix("step"))] = overall_success_rate(read_eval_info(path))
-    final, parameters = method_dir / seed / CURVE_SPLIT / "eval_info.json", method_dir / seed / PARAMETERS_FILE
+    final, parameters = (
+        method_dir / seed / CURVE_SPLIT / "eval_info.json",
+        method_dir / seed / PARAMETERS_FILE,
+    )
     if final.is_file() and parameters.is_file():
         curve[json.loads(parameters.read_text())["steps"]] = overall_success_rate(read_eval_info(final))
     return dict(sorted(curve.items()))
@@ -83,8 +96,10 @@ def curve_seed(base_dir: Path, methods: list[str]) -> str | None:
 
 
 def base_tables(base_dir: Path, plot_dir: Path | None) -> str:
-    methods = ordered([p.name for p in base_dir.iterdir() if p.is_dir() and any(p.glob("seed*/*/eval_info.json"))],
-                      METHOD_ORDER)
+    methods = ordered(
+        [p.name for p in base_dir.iterdir() if p.is_dir() and any(p.glob("seed*/*/eval_info.json"))],
+        METHOD_ORDER,
+    )
     if not methods:
         raise FileNotFoundError(f"No <method>/seed<k>/<split>/eval_info.json under {base_dir}.")
     records = {m: parameter_records(base_dir / m) for m in methods}
@@ -95,24 +110,41 @@ def base_tables(base_dir: Path, plot_dir: Path | None) -> str:
     match_file = base_dir / "parameter_match.json"
     if match_file.is_file():
         match = json.loads(match_file.read_text())
-        lines += [f"MT-LoRA rank {match['mt_lora_rank']}: {match['mt_lora_trainable_parameters']:,} trainable "
-                  f"parameters, matched to {METHOD_NAMES.get(match['matched_to'], match['matched_to'])}: "
-                  f"{match['hyper_lora_trainable_parameters']:,} ({match['relative_difference']:+.1%}).", ""]
+        lines += [
+            f"MT-LoRA rank {match['mt_lora_rank']}: {match['mt_lora_trainable_parameters']:,} trainable "
+            f"parameters, matched to {METHOD_NAMES.get(match['matched_to'], match['matched_to'])}: "
+            f"{match['hyper_lora_trainable_parameters']:,} ({match['relative_difference']:+.1%}).",
+            "",
+        ]
 
-    lines += ["| method | trainable parameters | seeds | " + " | ".join(SPLITS[s] for s in splits) + " |",
-              "|---|---|---|" + "---|" * len(splits)]
+    lines += [
+        "| method | trainable parameters | seeds | " + " | ".join(SPLITS[s] for s in splits) + " |",
+        "|---|---|---|" + "---|" * len(splits),
+    ]
     for m in methods:
         counts = sorted({r["trainable_parameters"] for r in records[m]})
         seeds = sorted({seed for split in splits for seed in runs[m][split]})
         cells = [rate_cell([overall_success_rate(o) for o in runs[m][s].values()]) for s in splits]
-        lines.append(f"| {names[m]} | {'/'.join(f'{c:,}' for c in counts) or '-'} | {len(seeds)} | "
-                     + " | ".join(cells) + " |")
-    episodes = sorted({len(t.successes) for m in methods for s in splits for o in runs[m][s].values() for t in o})
-    lines.append(f"\nlerobot-eval success rates, mean +- std over seeds, {'/'.join(map(str, episodes))} episodes per "
-                 f"task and seed; from {base_dir}.")
+        lines.append(
+            f"| {names[m]} | {'/'.join(f'{c:,}' for c in counts) or '-'} | {len(seeds)} | "
+            + " | ".join(cells)
+            + " |"
+        )
+    episodes = sorted(
+        {len(t.successes) for m in methods for s in splits for o in runs[m][s].values() for t in o}
+    )
+    lines.append(
+        f"\nlerobot-eval success rates, mean +- std over seeds, {'/'.join(map(str, episodes))} episodes per "
+        f"task and seed; from {base_dir}."
+    )
 
-    lines += ["", "Per task (mean over seeds, %):", "", "| split | task | " + " | ".join(names[m] for m in methods)
-              + " |", "|---|---|" + "---|" * len(methods)]
+    lines += [
+        "",
+        "Per task (mean over seeds, %):",
+        "",
+        "| split | task | " + " | ".join(names[m] for m in methods) + " |",
+        "|---|---|" + "---|" * len(methods),
+    ]
     for split in splits:
         tasks = list(dict.fromkeys(t.group for m in methods for o in runs[m][split].values() for t in o))
         for task in tasks:
@@ -127,20 +159,31 @@ def base_tables(base_dir: Path, plot_dir: Path | None) -> str:
         adapters = [m for m in methods if m != "pretrained"]
         curves = {m: learning_curve(base_dir / m, base_dir / "pretrained", seed) for m in adapters}
         steps = sorted({step for curve in curves.values() for step in curve})
-        lines += ["", f"Learning curve, {seed}: success on the target training tasks (%) by adaptation step "
-                  "(step 0: the pretrained base):", "", "| step | " + " | ".join(names[m] for m in adapters) + " |",
-                  "|---|" + "---|" * len(adapters)]
+        lines += [
+            "",
+            f"Learning curve, {seed}: success on the target training tasks (%) by adaptation step "
+            "(step 0: the pretrained base):",
+            "",
+            "| step | " + " | ".join(names[m] for m in adapters) + " |",
+            "|---|" + "---|" * len(adapters),
+        ]
         for step in steps:
             cells = [f"{curves[m][step]:.1f}" if step in curves[m] else "-" for m in adapters]
             lines.append(f"| {step} | " + " | ".join(cells) + " |")
         if plot_dir is not None:
-            path = plot_learning_curves(curves, names, f"{base_dir.name} base, {seed}",
-                                        plot_dir / f"{base_dir.name}_learning_curve.png")
+            path = plot_learning_curves(
+                curves,
+                names,
+                f"{base_dir.name} base, {seed}",
+                plot_dir / f"{base_dir.name}_learning_curve.png",
+            )
             lines.append(f"\nplot: {path}")
     return "\n".join(lines)
 
 
-def plot_learning_curves(curves: dict[str, dict[int, float]], names: dict[str, str], title: str, path: Path) -> Path:
+def plot_learning_curves(
+    curves: dict[str, dict[int, float]], names: dict[str, str], title: str, path: Path
+) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -166,7 +209,9 @@ def results_tables(results: Path, plot_dir: Path | None = None) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("results", type=Path)
     parser.add_argument("--plot_dir", type=Path, help="write each base's learning curve there as a png")
     parser.add_argument("--page", type=Path, help="a docs page whose tables of these results are replaced")

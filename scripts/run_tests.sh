@@ -22,11 +22,15 @@ run_044() { .venv/bin/python -m pytest "${PYTEST_ARGS[@]}" "$@"; }
 # the installed wheel.
 run_07() { .venv07/bin/pytest "${PYTEST_ARGS[@]}" "$@"; }
 
-# ruff (its settings in pyproject.toml) before any test: a lint error fails the run before pytest starts.
+# ruff (its settings in pyproject.toml) before any test: a lint or format finding fails the run before pytest starts.
 LINTED=(lerobot_hyper policies envs recipes bench tests)
 lint() {
   "$1/bin/ruff" check "${LINTED[@]}" || {
     echo "ruff check failed (above); \`$1/bin/ruff check --fix ${LINTED[*]}\` fixes the mechanical ones" >&2
+    exit 1
+  }
+  "$1/bin/ruff" format --check "${LINTED[@]}" || {
+    echo "ruff format --check failed (above); \`$1/bin/ruff format ${LINTED[*]}\` formats them" >&2
     exit 1
   }
 }

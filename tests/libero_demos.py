@@ -1,9 +1,9 @@
 """Write LIBERO demo files (LIBERO's own hdf5 layout) from the LIBERO simulator, for the replay tests.
 
-LIBERO's demos are human teleoperation and cannot be downloaded here, so the tests record their own: a short, smooth
-scripted arm motion from one of the task's init states, through LIBERO's `OffScreenRenderEnv` (the env LIBERO's own
-data collection uses), with the flattened MuJoCo state saved before each action, as in LIBERO's files. These motions
-do not solve the task; they exercise the file format and the simulator replay.
+LIBERO's demos are human teleoperation and cannot be downloaded here, so the tests record their own: a short,
+smooth scripted arm motion from one of the task's init states, through LIBERO's `OffScreenRenderEnv` (the env
+LIBERO's own data collection uses), with the flattened MuJoCo state saved before each action, as in LIBERO's
+files. These motions do not solve the task; they exercise the file format and the simulator replay.
 """
 
 import json
@@ -43,11 +43,16 @@ def write_libero_demo_file(path, task_id: int = 0, num_demos: int = 2, steps: in
         with h5py.File(path, "w") as f:
             data = f.create_group("data")
             data.attrs["problem_info"] = json.dumps(
-                {"problem_name": task.problem, "domain_name": task.problem_folder,
-                 "language_instruction": task.language}
+                {
+                    "problem_name": task.problem,
+                    "domain_name": task.problem_folder,
+                    "language_instruction": task.language,
+                }
             )
             data.attrs["bddl_file_name"] = bddl
-            data.attrs["env_args"] = json.dumps({"env_name": task.name, "env_kwargs": {"bddl_file_name": bddl}})
+            data.attrs["env_args"] = json.dumps(
+                {"env_name": task.name, "env_kwargs": {"bddl_file_name": bddl}}
+            )
             for index in range(num_demos):
                 env.reset()
                 env.set_init_state(init_states[index])

@@ -30,8 +30,12 @@ import torch
 from conftest import SMALL_DETACH_OVERRIDES, SMALL_GEN_HYPRL_OVERRIDES, make_tiny_dataset
 
 BIN = Path(sys.executable).parent
-ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
-       "OMP_NUM_THREADS": "1"}
+ENV = {
+    **os.environ,
+    "HF_HUB_OFFLINE": "1",
+    "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+    "OMP_NUM_THREADS": "1",
+}
 CHECKPOINT = "checkpoints/last/pretrained_model"
 
 
@@ -86,39 +90,66 @@ def world(tmp_path_factory) -> World:
     w = World(tmp_path_factory.mktemp("bad_inputs"))
     p = w.paths
     torch.set_num_threads(1)
-    datasets = {"clean": {}, "nan_action": {"nonfinite": ("action", np.nan)},
-                "inf_state": {"nonfinite": ("observation.state", np.inf)}, "wide_state": {"state_dim": 6},
-                "narrow_action": {"action_dim": 3}}
+    datasets = {
+        "clean": {},
+        "nan_action": {"nonfinite": ("action", np.nan)},
+        "inf_state": {"nonfinite": ("observation.state", np.inf)},
+        "wide_state": {"state_dim": 6},
+        "narrow_action": {"action_dim": 3},
+    }
     for name, kwargs in datasets.items():
         p[name] = w.root / "data" / name
         make_tiny_dataset(p[name], **kwargs)
 
     detach = dict(SMALL_DETACH_OVERRIDES, push_to_hub=False)
     p["detach"] = save_checkpoint(DetachConfig(**detach), p["clean"], w.root / "detach")
-    p["detach_other"] = save_checkpoint(DetachConfig(**{**detach, "target_hidden_dim": 16}), p["clean"],
-                                        w.root / "detach_other")
+    p["detach_other"] = save_checkpoint(
+        DetachConfig(**{**detach, "target_hidden_dim": 16}), p["clean"], w.root / "detach_other"
+    )
     p["detach_3d_action"] = save_checkpoint(DetachConfig(**detach), p["narrow_action"], w.root / "detach_3d")
-    act = dict(device="cpu", pretrained_backbone_weights=None, dim_model=32, dim_feedforward=64, n_heads=2,
-               n_encoder_layers=1, n_decoder_layers=1, n_vae_encoder_layers=1, latent_dim=8, chunk_size=4,
-               n_action_steps=4, push_to_hub=False)
+    act = dict(
+        device="cpu",
+        pretrained_backbone_weights=None,
+        dim_model=32,
+        dim_feedforward=64,
+        n_heads=2,
+        n_encoder_layers=1,
+        n_decoder_layers=1,
+        n_vae_encoder_layers=1,
+        latent_dim=8,
+        chunk_size=4,
+        n_action_steps=4,
+        push_to_hub=False,
+    )
     p["act"] = save_checkpoint(ACTConfig(**act), p["clean"], w.root / "act")
-    # A base whose config.json says 2 encoder layers and whose weights have 1: LeRobot's loading would leave the
-    # second layer randomly initialised.
+    # A base whose config.json says 2 encoder layers and whose weights have 1: LeRobot's loading would leave
+    # the second layer randomly initialised.
     two_layers = save_checkpoint(ACTConfig(**{**act, "n_encoder_layers": 2}), p["clean"], w.root / "act_two")
     p["act_mismatched"] = with_weights_of(two_layers, p["act"], w.root / "act_mismatched")
     p["hyper_lora"] = save_checkpoint(
-        HyperLoraConfig(base_policy_path=str(p["act"]), text_encoder="minilm", device="cpu",
-                        push_to_hub=False),
-        p["clean"], w.root / "hyper_lora",
+        HyperLoraConfig(
+            base_policy_path=str(p["act"]), text_encoder="minilm", device="cpu", push_to_hub=False
+        ),
+        p["clean"],
+        w.root / "hyper_lora",
     )
     p["hyper_lora_other_keys"] = with_weights_of(p["hyper_lora"], p["detach"], w.root / "hyper_lora_other")
 
     p["zoo"] = w.root / "zoo"
     argv = sys.argv
-    sys.argv = ["lerobot-hyper-zoo", "--source=bc", "--dataset.repo_id=local/tiny",
-                f"--dataset.root={p['clean']}", f"--output_dir={p['zoo']}", "--steps=20",
-                "--save_from_step=20", "--save_every=20", "--seeds_per_task=1", "--hidden_dim=8",
-                "--image_size=4"]
+    sys.argv = [
+        "lerobot-hyper-zoo",
+        "--source=bc",
+        "--dataset.repo_id=local/tiny",
+        f"--dataset.root={p['clean']}",
+        f"--output_dir={p['zoo']}",
+        "--steps=20",
+        "--save_from_step=20",
+        "--save_every=20",
+        "--seeds_per_task=1",
+        "--hidden_dim=8",
+        "--image_size=4",
+    ]
     try:
         zoo_main()
     finally:
@@ -130,11 +161,18 @@ def world(tmp_path_factory) -> World:
     next(iter(tensors.values()))[0, 0] = float("nan")
     save_file(tensors, first)
     p["nan_zoo_file"] = first.relative_to(p["nan_zoo"])
-    gen = dict(SMALL_GEN_HYPRL_OVERRIDES, stage="autoencoder", zoo_path=str(p["zoo"]), pairing="task",
-               device="cpu", push_to_hub=False)
+    gen = dict(
+        SMALL_GEN_HYPRL_OVERRIDES,
+        stage="autoencoder",
+        zoo_path=str(p["zoo"]),
+        pairing="task",
+        device="cpu",
+        push_to_hub=False,
+    )
     p["gen_hyprl"] = save_checkpoint(GenHypRLConfig(**gen), p["clean"], w.root / "gen_hyprl")
-    other_gen = save_checkpoint(GenHypRLConfig(**{**gen, "autoencoder_latent_dim": 16}), p["clean"],
-                                w.root / "gen_hyprl_other")
+    other_gen = save_checkpoint(
+        GenHypRLConfig(**{**gen, "autoencoder_latent_dim": 16}), p["clean"], w.root / "gen_hyprl_other"
+    )
     p["gen_hyprl_mismatched"] = with_weights_of(p["gen_hyprl"], other_gen, w.root / "gen_hyprl_mismatched")
 
     # A text encoder folder whose weights are a pickle (pytorch_model.bin), as old Hub repos ship them.
@@ -154,8 +192,9 @@ def case_world(world, tmp_path) -> World:
 
 # ---- running a CLI -----------------------------------------------------------------------------------------
 def run(cli: str, args: list[str], timeout: int = 600) -> subprocess.CompletedProcess:
-    return subprocess.run([str(BIN / cli), *map(str, args)], capture_output=True, text=True, env=ENV,
-                          timeout=timeout)
+    return subprocess.run(
+        [str(BIN / cli), *map(str, args)], capture_output=True, text=True, env=ENV, timeout=timeout
+    )
 
 
 def last_line(result: subprocess.CompletedProcess) -> str:
@@ -163,15 +202,26 @@ def last_line(result: subprocess.CompletedProcess) -> str:
 
 
 def report(result: subprocess.CompletedProcess) -> str:
-    return (f"exit {result.returncode}\n--- stdout\n{result.stdout[-2000:]}\n"
-            f"--- stderr\n{result.stderr[-5000:]}")
+    return (
+        f"exit {result.returncode}\n--- stdout\n{result.stdout[-2000:]}\n--- stderr\n{result.stderr[-5000:]}"
+    )
 
 
 def train_args(w: World, dataset: str, *policy: str, steps: int = 2, save_freq: int = 2) -> list[str]:
-    return ["--dataset.repo_id=local/tiny", f"--dataset.root={w.paths[dataset]}", *policy,
-            "--policy.device=cpu", "--policy.push_to_hub=false", "--batch_size=80", f"--steps={steps}",
-            f"--save_freq={save_freq}", "--log_freq=1", "--num_workers=0", "--wandb.enable=false",
-            f"--output_dir={w.out / 'train'}"]
+    return [
+        "--dataset.repo_id=local/tiny",
+        f"--dataset.root={w.paths[dataset]}",
+        *policy,
+        "--policy.device=cpu",
+        "--policy.push_to_hub=false",
+        "--batch_size=80",
+        f"--steps={steps}",
+        f"--save_freq={save_freq}",
+        "--log_freq=1",
+        "--num_workers=0",
+        "--wandb.enable=false",
+        f"--output_dir={w.out / 'train'}",
+    ]
 
 
 def flags(overrides: dict) -> list[str]:
@@ -183,14 +233,23 @@ GEN_HYPRL = ["--policy.type=gen_hyprl", *flags(SMALL_GEN_HYPRL_OVERRIDES)]
 
 
 def hyper_lora(w: World, base: str = "act") -> list[str]:
-    return ["--policy.type=hyper_lora", f"--policy.base_policy_path={w.paths[base]}",
-            "--policy.text_encoder=minilm", "--policy.context_dim=16", "--policy.transformer_num_heads=2",
-            "--policy.transformer_ffn_dim=32"]
+    return [
+        "--policy.type=hyper_lora",
+        f"--policy.base_policy_path={w.paths[base]}",
+        "--policy.text_encoder=minilm",
+        "--policy.context_dim=16",
+        "--policy.transformer_num_heads=2",
+        "--policy.transformer_ffn_dim=32",
+    ]
 
 
 def mt_lora(w: World) -> list[str]:
-    return ["--policy.type=mt_lora", f"--policy.base_policy_path={w.act}", "--policy.lora_rank=2",
-            "--policy.lora_alpha=2"]
+    return [
+        "--policy.type=mt_lora",
+        f"--policy.base_policy_path={w.act}",
+        "--policy.lora_rank=2",
+        "--policy.lora_alpha=2",
+    ]
 
 
 def gen_hyprl(w: World, zoo: str = "zoo") -> list[str]:
@@ -199,14 +258,26 @@ def gen_hyprl(w: World, zoo: str = "zoo") -> list[str]:
 
 
 def adapt_args(w: World, dataset: str = "clean", *extra: str, checkpoint: str = "detach") -> list[str]:
-    return [f"--policy.path={w.paths[checkpoint]}", "--dataset.repo_id=local/tiny",
-            f"--dataset.root={w.paths[dataset]}", "--dataset.episodes=[0]", "--batch_size=20", "--steps=2",
-            f"--output_dir={w.out / 'adapted'}", *extra]
+    return [
+        f"--policy.path={w.paths[checkpoint]}",
+        "--dataset.repo_id=local/tiny",
+        f"--dataset.root={w.paths[dataset]}",
+        "--dataset.episodes=[0]",
+        "--batch_size=20",
+        "--steps=2",
+        f"--output_dir={w.out / 'adapted'}",
+        *extra,
+    ]
 
 
 def record_args(w: World, *extra: str, episodes: int = 2) -> list[str]:
-    return ["--env.task=reach-v3", "--obs_type=agent_pos", f"--episodes_per_task={episodes}",
-            f"--dataset.root={w.out / 'demos'}", *extra]
+    return [
+        "--env.task=reach-v3",
+        "--obs_type=agent_pos",
+        f"--episodes_per_task={episodes}",
+        f"--dataset.root={w.out / 'demos'}",
+        *extra,
+    ]
 
 
 # ---- what must be left on disk -----------------------------------------------------------------------------
@@ -220,12 +291,14 @@ def nothing_at(name: str) -> Callable[[World], None]:
         left = sorted(p.name for p in w.out.iterdir())
         assert not (w.out / name).exists(), f"{name} exists: {left}"
         assert not any(p.name.startswith((f"{name}.", f".{name}")) for p in w.out.iterdir()), f"left: {left}"
+
     return check
 
 
 def untouched(name: str) -> Callable[[World], None]:
     def check(w: World) -> None:
         assert (w.out / name / "keep.txt").read_text() == "mine", f"{name} was changed"
+
     return check
 
 
@@ -233,6 +306,7 @@ def user_folder(name: str) -> Callable[[World], None]:
     def make(w: World) -> None:
         (w.out / name).mkdir()
         (w.out / name / "keep.txt").write_text("mine")
+
     return make
 
 
@@ -240,6 +314,7 @@ def adapted_and(check: Callable[[World], None]) -> Callable[[World], None]:
     def both(w: World) -> None:
         assert (w.out / "adapted" / "pretrained_model" / "model.safetensors").is_file()
         check(w)
+
     return both
 
 
@@ -257,132 +332,310 @@ class Case:
 
 CASES = [
     # lerobot-hyper-record (state-only Meta-World in MuJoCo)
-    Case("record-invalid-flag", "lerobot-hyper-record", lambda w: record_args(w, episodes=0),
-         "ConfigError: --episodes_per_task must be in [1, 10000], got 0.", left=nothing_at("demos")),
-    Case("record-root-exists", "lerobot-hyper-record", lambda w: record_args(w),
-         "already exists; pass a directory that does not exist yet.", before=user_folder("demos"),
-         left=untouched("demos")),
-    Case("record-foreign-staging-folder", "lerobot-hyper-record", lambda w: record_args(w),
-         "demos.partial exists and was not created by lerobot-hyper-record",
-         before=user_folder("demos.partial"), left=untouched("demos.partial")),
-    Case("record-every-episode-fails", "lerobot-hyper-record",
-         lambda w: record_args(w, "--max_episode_steps=3"), "The expert failed all 2 episode(s)",
-         left=nothing_at("demos")),
-    Case("record-deprecated-flag-beside-its-new-name", "lerobot-hyper-record",
-         lambda w: record_args(w, f"--root={w.out / 'other'}"),
-         "ConfigError: lerobot-hyper-record: --root is the deprecated name of --dataset.root; pass --dataset.root",
-         left=nothing_at("demos")),
+    Case(
+        "record-invalid-flag",
+        "lerobot-hyper-record",
+        lambda w: record_args(w, episodes=0),
+        "ConfigError: --episodes_per_task must be in [1, 10000], got 0.",
+        left=nothing_at("demos"),
+    ),
+    Case(
+        "record-root-exists",
+        "lerobot-hyper-record",
+        lambda w: record_args(w),
+        "already exists; pass a directory that does not exist yet.",
+        before=user_folder("demos"),
+        left=untouched("demos"),
+    ),
+    Case(
+        "record-foreign-staging-folder",
+        "lerobot-hyper-record",
+        lambda w: record_args(w),
+        "demos.partial exists and was not created by lerobot-hyper-record",
+        before=user_folder("demos.partial"),
+        left=untouched("demos.partial"),
+    ),
+    Case(
+        "record-every-episode-fails",
+        "lerobot-hyper-record",
+        lambda w: record_args(w, "--max_episode_steps=3"),
+        "The expert failed all 2 episode(s)",
+        left=nothing_at("demos"),
+    ),
+    Case(
+        "record-deprecated-flag-beside-its-new-name",
+        "lerobot-hyper-record",
+        lambda w: record_args(w, f"--root={w.out / 'other'}"),
+        "ConfigError: lerobot-hyper-record: --root is the deprecated name of --dataset.root; pass "
+        "--dataset.root",
+        left=nothing_at("demos"),
+    ),
     # lerobot-train, detach
-    Case("train-detach-nan-action", "lerobot-train", lambda w: train_args(w, "nan_action", *DETACH),
-         "'action' contains NaN or inf values; expected finite actions.", left=no_checkpoint),
-    Case("train-detach-inf-state", "lerobot-train", lambda w: train_args(w, "inf_state", *DETACH),
-         "'observation.state' contains NaN or inf values; expected finite observations.", left=no_checkpoint),
-    Case("train-detach-weights-become-nan", "lerobot-train",
-         lambda w: train_args(w, "clean", *DETACH, "--policy.optimizer_lr=inf", save_freq=1),
-         "Refusing to write a checkpoint to", left=no_checkpoint),
-    Case("train-detach-loss-overflows", "lerobot-train",
-         lambda w: train_args(w, "clean", *DETACH, "--policy.optimizer_lr=1e30", steps=3, save_freq=3),
-         "The detach training loss is", left=no_checkpoint),
-    Case("train-detach-invalid-flag", "lerobot-train",
-         lambda w: train_args(w, "clean", *DETACH, "--policy.n_action_steps=5"),
-         "ConfigError: n_action_steps=5 must be <= chunk_size=4.", left=no_checkpoint),
-    Case("train-detach-finetune-on-other-state-shape", "lerobot-train",
-         lambda w: train_args(w, "wide_state", f"--policy.path={w.detach}"),
-         "has 'observation.state' of shape (6,), but this detach policy expects (4,)", left=no_checkpoint),
-    Case("train-detach-finetune-on-other-action-shape", "lerobot-train",
-         lambda w: train_args(w, "narrow_action", f"--policy.path={w.detach}"),
-         "was trained with 'action' of shape (4,), but this run's dataset/env gives (3,)",
-         left=no_checkpoint),
-    Case("train-detach-pickle-text-encoder", "lerobot-train",
-         lambda w: train_args(w, "clean", *DETACH, f"--policy.text_encoder={w.pickle_encoder}"),
-         "Only safetensors weights are loaded", left=no_checkpoint),
+    Case(
+        "train-detach-nan-action",
+        "lerobot-train",
+        lambda w: train_args(w, "nan_action", *DETACH),
+        "'action' contains NaN or inf values; expected finite actions.",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-detach-inf-state",
+        "lerobot-train",
+        lambda w: train_args(w, "inf_state", *DETACH),
+        "'observation.state' contains NaN or inf values; expected finite observations.",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-detach-weights-become-nan",
+        "lerobot-train",
+        lambda w: train_args(w, "clean", *DETACH, "--policy.optimizer_lr=inf", save_freq=1),
+        "Refusing to write a checkpoint to",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-detach-loss-overflows",
+        "lerobot-train",
+        lambda w: train_args(w, "clean", *DETACH, "--policy.optimizer_lr=1e30", steps=3, save_freq=3),
+        "The detach training loss is",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-detach-invalid-flag",
+        "lerobot-train",
+        lambda w: train_args(w, "clean", *DETACH, "--policy.n_action_steps=5"),
+        "ConfigError: n_action_steps=5 must be <= chunk_size=4.",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-detach-finetune-on-other-state-shape",
+        "lerobot-train",
+        lambda w: train_args(w, "wide_state", f"--policy.path={w.detach}"),
+        "has 'observation.state' of shape (6,), but this detach policy expects (4,)",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-detach-finetune-on-other-action-shape",
+        "lerobot-train",
+        lambda w: train_args(w, "narrow_action", f"--policy.path={w.detach}"),
+        "was trained with 'action' of shape (4,), but this run's dataset/env gives (3,)",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-detach-pickle-text-encoder",
+        "lerobot-train",
+        lambda w: train_args(w, "clean", *DETACH, f"--policy.text_encoder={w.pickle_encoder}"),
+        "Only safetensors weights are loaded",
+        left=no_checkpoint,
+    ),
     # lerobot-train, hyper_lora (frozen ACT base)
-    Case("train-hyper_lora-nan-action", "lerobot-train",
-         lambda w: train_args(w, "nan_action", *hyper_lora(w)),
-         "'action' contains NaN or inf values; expected finite actions.", left=no_checkpoint),
-    Case("train-hyper_lora-loss-overflows", "lerobot-train",
-         lambda w: train_args(w, "clean", *hyper_lora(w), "--policy.optimizer_lr=1e30", steps=3, save_freq=3),
-         "The hyper_lora training loss is", left=no_checkpoint),
-    Case("train-hyper_lora-base-config-and-weights-disagree", "lerobot-train",
-         lambda w: train_args(w, "clean", *hyper_lora(w, "act_mismatched")),
-         "Cannot load base 'act' weights from", left=no_checkpoint),
-    Case("train-hyper_lora-missing-base", "lerobot-train",
-         lambda w: train_args(w, "clean", "--policy.type=hyper_lora",
-                              f"--policy.base_policy_path={w.out / 'none'}"),
-         "ConfigPathError: base_policy_path=", left=no_checkpoint),
-    Case("train-hyper_lora-invalid-flag", "lerobot-train",
-         lambda w: train_args(w, "clean", *hyper_lora(w), "--policy.lora_rank=0"),
-         "ConfigError: lora_rank=0 must be >= 1.", left=no_checkpoint),
-    Case("train-hyper_lora-on-other-state-shape", "lerobot-train",
-         lambda w: train_args(w, "wide_state", *hyper_lora(w)),
-         "has 'observation.state' of shape (6,), but this hyper_lora policy expects (4,)",
-         left=no_checkpoint),
+    Case(
+        "train-hyper_lora-nan-action",
+        "lerobot-train",
+        lambda w: train_args(w, "nan_action", *hyper_lora(w)),
+        "'action' contains NaN or inf values; expected finite actions.",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-hyper_lora-loss-overflows",
+        "lerobot-train",
+        lambda w: train_args(w, "clean", *hyper_lora(w), "--policy.optimizer_lr=1e30", steps=3, save_freq=3),
+        "The hyper_lora training loss is",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-hyper_lora-base-config-and-weights-disagree",
+        "lerobot-train",
+        lambda w: train_args(w, "clean", *hyper_lora(w, "act_mismatched")),
+        "Cannot load base 'act' weights from",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-hyper_lora-missing-base",
+        "lerobot-train",
+        lambda w: train_args(
+            w, "clean", "--policy.type=hyper_lora", f"--policy.base_policy_path={w.out / 'none'}"
+        ),
+        "ConfigPathError: base_policy_path=",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-hyper_lora-invalid-flag",
+        "lerobot-train",
+        lambda w: train_args(w, "clean", *hyper_lora(w), "--policy.lora_rank=0"),
+        "ConfigError: lora_rank=0 must be >= 1.",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-hyper_lora-on-other-state-shape",
+        "lerobot-train",
+        lambda w: train_args(w, "wide_state", *hyper_lora(w)),
+        "has 'observation.state' of shape (6,), but this hyper_lora policy expects (4,)",
+        left=no_checkpoint,
+    ),
     # lerobot-train, mt_lora
-    Case("train-mt_lora-nan-action", "lerobot-train", lambda w: train_args(w, "nan_action", *mt_lora(w)),
-         "'action' contains NaN or inf values; expected finite actions.", left=no_checkpoint),
-    Case("train-mt_lora-loss-overflows", "lerobot-train",
-         lambda w: train_args(w, "clean", *mt_lora(w), "--policy.optimizer_lr=1e30", steps=3, save_freq=3),
-         "The mt_lora training loss is", left=no_checkpoint),
-    Case("train-mt_lora-invalid-flag", "lerobot-train",
-         lambda w: train_args(w, "clean", *mt_lora(w), "--policy.lora_dropout=1.5"),
-         "ConfigError: lora_dropout=1.5 must be in [0, 1).", left=no_checkpoint),
+    Case(
+        "train-mt_lora-nan-action",
+        "lerobot-train",
+        lambda w: train_args(w, "nan_action", *mt_lora(w)),
+        "'action' contains NaN or inf values; expected finite actions.",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-mt_lora-loss-overflows",
+        "lerobot-train",
+        lambda w: train_args(w, "clean", *mt_lora(w), "--policy.optimizer_lr=1e30", steps=3, save_freq=3),
+        "The mt_lora training loss is",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-mt_lora-invalid-flag",
+        "lerobot-train",
+        lambda w: train_args(w, "clean", *mt_lora(w), "--policy.lora_dropout=1.5"),
+        "ConfigError: lora_dropout=1.5 must be in [0, 1).",
+        left=no_checkpoint,
+    ),
     # lerobot-train, gen_hyprl
-    Case("train-gen_hyprl-nan-action", "lerobot-train", lambda w: train_args(w, "nan_action", *gen_hyprl(w)),
-         "'action' contains NaN or inf values; expected finite values in dataset local/tiny.",
-         left=no_checkpoint),
-    Case("train-gen_hyprl-nan-zoo-policy", "lerobot-train",
-         lambda w: train_args(w, "clean", *gen_hyprl(w, "nan_zoo")),
-         "contains NaN or inf values; expected finite weights in the zoo at", left=no_checkpoint),
-    Case("train-gen_hyprl-loss-overflows", "lerobot-train",
-         lambda w: train_args(w, "clean", *gen_hyprl(w), "--policy.autoencoder_lr=1e30", steps=3,
-                              save_freq=3),
-         "The gen_hyprl autoencoder-stage training loss is", left=no_checkpoint),
-    Case("train-gen_hyprl-invalid-flag", "lerobot-train",
-         lambda w: train_args(w, "clean", *gen_hyprl(w), "--policy.stage=decoder"),
-         "ConfigError: --policy.stage='decoder': expected one of", left=no_checkpoint),
-    Case("train-gen_hyprl-checkpoint-of-another-config", "lerobot-train",
-         lambda w: train_args(w, "clean", f"--policy.path={w.gen_hyprl_mismatched}",
-                              "--policy.stage=embedding"),
-         "Cannot load gen_hyprl weights from", left=no_checkpoint),
+    Case(
+        "train-gen_hyprl-nan-action",
+        "lerobot-train",
+        lambda w: train_args(w, "nan_action", *gen_hyprl(w)),
+        "'action' contains NaN or inf values; expected finite values in dataset local/tiny.",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-gen_hyprl-nan-zoo-policy",
+        "lerobot-train",
+        lambda w: train_args(w, "clean", *gen_hyprl(w, "nan_zoo")),
+        "contains NaN or inf values; expected finite weights in the zoo at",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-gen_hyprl-loss-overflows",
+        "lerobot-train",
+        lambda w: train_args(w, "clean", *gen_hyprl(w), "--policy.autoencoder_lr=1e30", steps=3, save_freq=3),
+        "The gen_hyprl autoencoder-stage training loss is",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-gen_hyprl-invalid-flag",
+        "lerobot-train",
+        lambda w: train_args(w, "clean", *gen_hyprl(w), "--policy.stage=decoder"),
+        "ConfigError: --policy.stage='decoder': expected one of",
+        left=no_checkpoint,
+    ),
+    Case(
+        "train-gen_hyprl-checkpoint-of-another-config",
+        "lerobot-train",
+        lambda w: train_args(
+            w, "clean", f"--policy.path={w.gen_hyprl_mismatched}", "--policy.stage=embedding"
+        ),
+        "Cannot load gen_hyprl weights from",
+        left=no_checkpoint,
+    ),
     # lerobot-eval
-    Case("eval-hyper_lora-weights-of-another-model", "lerobot-eval",
-         lambda w: [f"--policy.path={w.hyper_lora_other_keys}", "--env.type=mw_multitask",
-                    "--env.task=reach-v3", "--eval.n_episodes=1", "--eval.batch_size=1",
-                    f"--output_dir={w.out / 'eval'}"],
-         "Cannot load hyper_lora weights from", left=nothing_at("eval")),
-    Case("eval-detach-action-shape-of-another-env", "lerobot-eval",
-         lambda w: [f"--policy.path={w.detach_3d_action}", "--env.type=mw_multitask", "--env.task=reach-v3",
-                    "--env.obs_type=agent_pos", "--eval.n_episodes=1", "--eval.batch_size=1",
-                    f"--output_dir={w.out / 'eval'}"],
-         "was trained with 'action' of shape (3,), but this run's dataset/env gives (4,)",
-         left=nothing_at("eval")),
-    Case("eval-mw_multitask-invalid-flag", "lerobot-eval",
-         lambda w: [f"--policy.path={w.detach}", "--env.type=mw_multitask", "--env.task=fly-v3",
-                    f"--output_dir={w.out / 'eval'}"],
-         "ConfigError: --env.task='fly-v3' must name Meta-World v3 tasks or splits", left=nothing_at("eval")),
+    Case(
+        "eval-hyper_lora-weights-of-another-model",
+        "lerobot-eval",
+        lambda w: [
+            f"--policy.path={w.hyper_lora_other_keys}",
+            "--env.type=mw_multitask",
+            "--env.task=reach-v3",
+            "--eval.n_episodes=1",
+            "--eval.batch_size=1",
+            f"--output_dir={w.out / 'eval'}",
+        ],
+        "Cannot load hyper_lora weights from",
+        left=nothing_at("eval"),
+    ),
+    Case(
+        "eval-detach-action-shape-of-another-env",
+        "lerobot-eval",
+        lambda w: [
+            f"--policy.path={w.detach_3d_action}",
+            "--env.type=mw_multitask",
+            "--env.task=reach-v3",
+            "--env.obs_type=agent_pos",
+            "--eval.n_episodes=1",
+            "--eval.batch_size=1",
+            f"--output_dir={w.out / 'eval'}",
+        ],
+        "was trained with 'action' of shape (3,), but this run's dataset/env gives (4,)",
+        left=nothing_at("eval"),
+    ),
+    Case(
+        "eval-mw_multitask-invalid-flag",
+        "lerobot-eval",
+        lambda w: [
+            f"--policy.path={w.detach}",
+            "--env.type=mw_multitask",
+            "--env.task=fly-v3",
+            f"--output_dir={w.out / 'eval'}",
+        ],
+        "ConfigError: --env.task='fly-v3' must name Meta-World v3 tasks or splits",
+        left=nothing_at("eval"),
+    ),
     # lerobot-hyper-plot-success
-    Case("plot-success-missing-eval-info", "lerobot-hyper-plot-success",
-         lambda w: [f"--eval_info={w.out / 'eval' / 'eval_info.json'}"],
-         "ConfigPathError: --eval_info=", left=nothing_at("eval")),
+    Case(
+        "plot-success-missing-eval-info",
+        "lerobot-hyper-plot-success",
+        lambda w: [f"--eval_info={w.out / 'eval' / 'eval_info.json'}"],
+        "ConfigPathError: --eval_info=",
+        left=nothing_at("eval"),
+    ),
     # lerobot-hyper-adapt
-    Case("adapt-zero-steps", "lerobot-hyper-adapt", lambda w: adapt_args(w, "clean", "--steps=0"),
-         "ConfigError: --steps=0 must be >= 1.", left=nothing_at("adapted")),
-    Case("adapt-keeps-a-foreign-partial-folder", "lerobot-hyper-adapt", lambda w: adapt_args(w), "", code=0,
-         before=user_folder("adapted.partial"), left=adapted_and(untouched("adapted.partial"))),
-    Case("adapt-output-exists", "lerobot-hyper-adapt", lambda w: adapt_args(w),
-         "FileExistsError: --output_dir=", before=user_folder("adapted"), left=untouched("adapted")),
-    Case("adapt-nan-action", "lerobot-hyper-adapt", lambda w: adapt_args(w, "nan_action"),
-         "'action' contains NaN or inf values; expected finite actions.", left=nothing_at("adapted")),
-    Case("adapt-loss-overflows", "lerobot-hyper-adapt",
-         lambda w: adapt_args(w, "clean", "--optimizer.lr=1e30", "--policy.device=cpu", "--steps=3"),
-         "The detach adaptation training loss is", left=nothing_at("adapted")),
+    Case(
+        "adapt-zero-steps",
+        "lerobot-hyper-adapt",
+        lambda w: adapt_args(w, "clean", "--steps=0"),
+        "ConfigError: --steps=0 must be >= 1.",
+        left=nothing_at("adapted"),
+    ),
+    Case(
+        "adapt-keeps-a-foreign-partial-folder",
+        "lerobot-hyper-adapt",
+        lambda w: adapt_args(w),
+        "",
+        code=0,
+        before=user_folder("adapted.partial"),
+        left=adapted_and(untouched("adapted.partial")),
+    ),
+    Case(
+        "adapt-output-exists",
+        "lerobot-hyper-adapt",
+        lambda w: adapt_args(w),
+        "FileExistsError: --output_dir=",
+        before=user_folder("adapted"),
+        left=untouched("adapted"),
+    ),
+    Case(
+        "adapt-nan-action",
+        "lerobot-hyper-adapt",
+        lambda w: adapt_args(w, "nan_action"),
+        "'action' contains NaN or inf values; expected finite actions.",
+        left=nothing_at("adapted"),
+    ),
+    Case(
+        "adapt-loss-overflows",
+        "lerobot-hyper-adapt",
+        lambda w: adapt_args(w, "clean", "--optimizer.lr=1e30", "--policy.device=cpu", "--steps=3"),
+        "The detach adaptation training loss is",
+        left=nothing_at("adapted"),
+    ),
     # the previous release's flags (accepted, with a deprecation line, until the next release)
-    Case("adapt-deprecated-flags-still-apply", "lerobot-hyper-adapt",
-         lambda w: adapt_args(w, "clean", "--lr=1e30", "--device=cpu", "--steps=3"),
-         "The detach adaptation training loss is", left=nothing_at("adapted")),
-    Case("adapt-other-state-shape", "lerobot-hyper-adapt", lambda w: adapt_args(w, "wide_state"),
-         "has 'observation.state' of shape (6,), but this detach policy expects (4,)",
-         left=nothing_at("adapted")),
+    Case(
+        "adapt-deprecated-flags-still-apply",
+        "lerobot-hyper-adapt",
+        lambda w: adapt_args(w, "clean", "--lr=1e30", "--device=cpu", "--steps=3"),
+        "The detach adaptation training loss is",
+        left=nothing_at("adapted"),
+    ),
+    Case(
+        "adapt-other-state-shape",
+        "lerobot-hyper-adapt",
+        lambda w: adapt_args(w, "wide_state"),
+        "has 'observation.state' of shape (6,), but this detach policy expects (4,)",
+        left=nothing_at("adapted"),
+    ),
 ]
 
 
@@ -404,8 +657,9 @@ class Started:
         logs.mkdir(parents=True, exist_ok=True)
         self.stdout, self.stderr = logs / f"{cli}.out", logs / f"{cli}.err"
         with self.stdout.open("w") as out, self.stderr.open("w") as err:
-            self.process = subprocess.Popen([str(BIN / cli), *map(str, args)], stdout=out, stderr=err,
-                                            text=True, env=ENV)
+            self.process = subprocess.Popen(
+                [str(BIN / cli), *map(str, args)], stdout=out, stderr=err, text=True, env=ENV
+            )
 
     def interrupt_when(self, ready: Callable[[], bool], signum: int, timeout: float = 300) -> str:
         """Send `signum` once `ready()`; returns what it printed to stderr. Fails if it ends first."""
@@ -443,8 +697,9 @@ def dataset_columns(root: Path) -> dict[str, np.ndarray]:
     return {key: np.asarray(data[key]) for key in keys}
 
 
-def interrupt_then_resume(cli: str, args: list[str], root: Path, signum: int, logs: Path,
-                          between: Callable[[], None] = lambda: None) -> None:
+def interrupt_then_resume(
+    cli: str, args: list[str], root: Path, signum: int, logs: Path, between: Callable[[], None] = lambda: None
+) -> None:
     """Run a dataset writer, send `signum` once 3 source episodes are finished, check what it left, run
     `between()`, then resume it to completion."""
     staging = root.with_name(root.name + ".partial")
@@ -471,20 +726,29 @@ def uninterrupted_recording(tmp_path_factory) -> Path:
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
-def test_interrupted_recording_resumes_to_the_uninterrupted_dataset(signum, tmp_path,
-                                                                    uninterrupted_recording):
+def test_interrupted_recording_resumes_to_the_uninterrupted_dataset(
+    signum, tmp_path, uninterrupted_recording
+):
     root = tmp_path / "demos"
 
     def refused_without_the_same_flags() -> None:
         again = run("lerobot-hyper-record", [*RECORDING, f"--dataset.root={root}"])
         assert again.returncode == 1, report(again)
         assert "pass --resume=true to continue it" in last_line(again)
-        other = run("lerobot-hyper-record", [*RECORDING, f"--dataset.root={root}", "--resume=true", "--seed=1"])
+        other = run(
+            "lerobot-hyper-record", [*RECORDING, f"--dataset.root={root}", "--resume=true", "--seed=1"]
+        )
         assert other.returncode == 1, report(other)
         assert "was started with --seed=0, this run has --seed=1" in last_line(other)
 
-    interrupt_then_resume("lerobot-hyper-record", RECORDING, root, signum, tmp_path / "logs",
-                          refused_without_the_same_flags if signum == signal.SIGTERM else lambda: None)
+    interrupt_then_resume(
+        "lerobot-hyper-record",
+        RECORDING,
+        root,
+        signum,
+        tmp_path / "logs",
+        refused_without_the_same_flags if signum == signal.SIGTERM else lambda: None,
+    )
     ours, theirs = dataset_columns(root), dataset_columns(uninterrupted_recording)
     for key in theirs:
         np.testing.assert_array_equal(ours[key], theirs[key], err_msg=key)
@@ -497,8 +761,9 @@ def test_interrupted_conversion_resumes(tmp_path):
     source = tmp_path / "libero_source"
     make_libero_source(source, episodes=40)
     args = ["--source.repo_id=local/tiny", f"--source.root={source}", "--dataset.video=false"]
-    interrupt_then_resume("lerobot-hyper-libero-convert", args, tmp_path / "out", signal.SIGINT,
-                          tmp_path / "logs")
+    interrupt_then_resume(
+        "lerobot-hyper-libero-convert", args, tmp_path / "out", signal.SIGINT, tmp_path / "logs"
+    )
     ours, theirs = dataset_columns(tmp_path / "out"), dataset_columns(source)
     for key in ("observation.state", "action", "episode_index", "frame_index"):
         np.testing.assert_array_equal(ours[key], theirs[key], err_msg=key)
@@ -519,12 +784,15 @@ def make_libero_source(root: Path, episodes: int) -> None:
     rng = np.random.default_rng(0)
     for episode in range(episodes):
         for _ in range(5):
-            dataset.add_frame({
-                "observation.images.image": rng.integers(0, 255, (16, 16, 3), dtype=np.uint8),
-                "observation.images.image2": rng.integers(0, 255, (16, 16, 3), dtype=np.uint8),
-                "observation.state": rng.normal(size=8).astype(np.float32),
-                "action": rng.uniform(-1, 1, 7).astype(np.float32), "task": f"task {episode % 2}",
-            })
+            dataset.add_frame(
+                {
+                    "observation.images.image": rng.integers(0, 255, (16, 16, 3), dtype=np.uint8),
+                    "observation.images.image2": rng.integers(0, 255, (16, 16, 3), dtype=np.uint8),
+                    "observation.state": rng.normal(size=8).astype(np.float32),
+                    "action": rng.uniform(-1, 1, 7).astype(np.float32),
+                    "task": f"task {episode % 2}",
+                }
+            )
         dataset.save_episode()
     dataset.finalize()
 

@@ -27,7 +27,11 @@ ACTION_FEATURES = {"action": PolicyFeature(FeatureType.ACTION, (4,))}
 
 
 def small_config(**overrides) -> DetachConfig:
-    kwargs = {**SMALL_DETACH_OVERRIDES, "input_features": dict(FEATURES), "output_features": dict(ACTION_FEATURES)}
+    kwargs = {
+        **SMALL_DETACH_OVERRIDES,
+        "input_features": dict(FEATURES),
+        "output_features": dict(ACTION_FEATURES),
+    }
     return DetachConfig(**{**kwargs, **overrides})
 
 
@@ -50,8 +54,10 @@ def policy():
 
 def test_discovered_by_lerobot_without_flags():
     code = (
-        "from lerobot.utils.import_utils import register_third_party_plugins; register_third_party_plugins(); "
-        "from lerobot.configs.policies import PreTrainedConfig; from lerobot.policies.factory import get_policy_class; "
+        "from lerobot.utils.import_utils import register_third_party_plugins; "
+        "register_third_party_plugins(); "
+        "from lerobot.configs.policies import PreTrainedConfig; from lerobot.policies.factory import "
+        "get_policy_class; "
         "print('detach' in PreTrainedConfig.get_known_choices(), get_policy_class('detach').__name__)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
@@ -59,7 +65,9 @@ def test_discovered_by_lerobot_without_flags():
 
 
 def test_config_json_round_trip(tmp_path):
-    config = small_config(num_refinement_steps=2, hypernetwork="detach", adapted_instructions=["open the door"])
+    config = small_config(
+        num_refinement_steps=2, hypernetwork="detach", adapted_instructions=["open the door"]
+    )
     config.save_pretrained(tmp_path)
     loaded = PreTrainedConfig.from_pretrained(tmp_path)
     assert isinstance(loaded, DetachConfig)
@@ -69,9 +77,13 @@ def test_config_json_round_trip(tmp_path):
 def test_paper_default_target_size():
     # 512-d ResNet-18 features + an 8-d state, 7-d action: the paper's ~0.57M generated parameters.
     config = DetachConfig(
-        text_encoder="minilm", chunk_size=1, n_action_steps=1,
-        input_features={"observation.images.image": PolicyFeature(FeatureType.VISUAL, (3, 128, 128)),
-                        "observation.state": PolicyFeature(FeatureType.STATE, (8,))},
+        text_encoder="minilm",
+        chunk_size=1,
+        n_action_steps=1,
+        input_features={
+            "observation.images.image": PolicyFeature(FeatureType.VISUAL, (3, 128, 128)),
+            "observation.state": PolicyFeature(FeatureType.STATE, (8,)),
+        },
         output_features={"action": PolicyFeature(FeatureType.ACTION, (7,))},
     )
     policy = DetachPolicy(config)
@@ -96,10 +108,14 @@ def test_per_instruction_generation_equals_per_sample_generation(policy):
         grouped = run_target_mlp(features, distinct, torch.tensor([0, 1, 0, 2, 1]))
         per_sample = policy.generate_weights(batch["task"])
         each = run_target_mlp(features, per_sample, torch.arange(5))
-        alone = torch.cat([run_target_mlp(features[i : i + 1], [w[i : i + 1] for w in per_sample]) for i in range(5)])
+        alone = torch.cat(
+            [run_target_mlp(features[i : i + 1], [w[i : i + 1] for w in per_sample]) for i in range(5)]
+        )
     torch.testing.assert_close(grouped, each, rtol=1e-5, atol=1e-5)
     torch.testing.assert_close(grouped, alone, rtol=1e-5, atol=1e-5)
-    assert not torch.allclose(distinct[0][0], distinct[0][1]), "different instructions must get different weights"
+    assert not torch.allclose(distinct[0][0], distinct[0][1]), (
+        "different instructions must get different weights"
+    )
 
 
 def test_gradients_reach_hypernetwork_and_visual_encoder_not_text_encoder():
@@ -204,21 +220,26 @@ def test_adapted_weights_survive_save_load(tmp_path, policy):
 def test_training_through_lerobot_dataset_lowers_loss(recorded_metaworld_root, chunk_size):
     torch.manual_seed(0)
     dataset_meta = LeRobotDataset("local/metaworld_test", root=recorded_metaworld_root).meta
-    config = DetachConfig(**{**SMALL_DETACH_OVERRIDES, "chunk_size": chunk_size, "n_action_steps": chunk_size})
+    config = DetachConfig(
+        **{**SMALL_DETACH_OVERRIDES, "chunk_size": chunk_size, "n_action_steps": chunk_size}
+    )
     policy = make_policy(config, ds_meta=dataset_meta)
     preprocessor, _ = make_pre_post_processors(config, dataset_stats=dataset_meta.stats)
     # Without action chunking nothing is queried across frames: the batch's action is (B, action_dim).
     delta = config.action_delta_indices
     assert (delta is None) == (chunk_size == 1)
     dataset = LeRobotDataset(
-        "local/metaworld_test", root=recorded_metaworld_root,
+        "local/metaworld_test",
+        root=recorded_metaworld_root,
         delta_timestamps=None if delta is None else {"action": [i / dataset_meta.fps for i in delta]},
     )
     loader = torch.utils.data.DataLoader(
         dataset, batch_size=16, shuffle=True, generator=torch.Generator().manual_seed(0)
     )
     batches = [preprocessor(batch) for _, batch in zip(range(4), loader, strict=False)]
-    assert {task for batch in batches for task in batch["task"]} > {batches[0]["task"][0]}, "both tasks present"
+    assert {task for batch in batches for task in batch["task"]} > {batches[0]["task"][0]}, (
+        "both tasks present"
+    )
 
     def mean_loss() -> float:
         with torch.no_grad():
@@ -236,7 +257,8 @@ def test_training_through_lerobot_dataset_lowers_loss(recorded_metaworld_root, c
     assert after < 0.95 * before, (before, after)  # measured: 1.01 -> 0.81 (chunk 4), 0.97 -> 0.89 (chunk 1)
 
 
-# ---- bad input -------------------------------------------------------------------------------------------------
+# ---- bad input
+# -------------------------------------------------------------------------------------------------
 
 
 def test_missing_or_empty_task_strings_are_rejected(policy):
@@ -285,8 +307,15 @@ def test_checkpoint_of_another_policy_type_is_rejected(tmp_path):
     from lerobot.policies.act.configuration_act import ACTConfig
 
     act_config = ACTConfig(
-        pretrained_backbone_weights=None, dim_model=32, n_heads=2, dim_feedforward=32, n_encoder_layers=1,
-        chunk_size=4, n_action_steps=4, input_features=dict(FEATURES), output_features=dict(ACTION_FEATURES),
+        pretrained_backbone_weights=None,
+        dim_model=32,
+        n_heads=2,
+        dim_feedforward=32,
+        n_encoder_layers=1,
+        chunk_size=4,
+        n_action_steps=4,
+        input_features=dict(FEATURES),
+        output_features=dict(ACTION_FEATURES),
         device="cpu",
     )
     act_config.save_pretrained(tmp_path)
@@ -297,7 +326,7 @@ def test_checkpoint_of_another_policy_type_is_rejected(tmp_path):
 def test_corrupt_or_mismatched_checkpoint_is_rejected(tmp_path, policy):
     policy.save_pretrained(tmp_path / "corrupt")
     weights = tmp_path / "corrupt" / "model.safetensors"
-    weights.write_bytes(weights.read_bytes()[: 1000])
+    weights.write_bytes(weights.read_bytes()[:1000])
     with pytest.raises(ValueError, match="Cannot load detach weights from .*model.safetensors"):
         DetachPolicy.from_pretrained(tmp_path / "corrupt")
     # Weights of a differently sized detach do not load silently into random-initialised modules.
@@ -340,7 +369,9 @@ def test_push_to_hub_uploads_weights_config_and_model_card(tmp_path, policy, mon
         return type("Commit", (), {"repo_url": type("Url", (), {"url": "https://hub/x"})()})()
 
     # Only the network calls are replaced; LeRobot's push path and our model card run for real.
-    monkeypatch.setattr(HfApi, "create_repo", lambda self, repo_id, **kw: type("Repo", (), {"repo_id": repo_id})())
+    monkeypatch.setattr(
+        HfApi, "create_repo", lambda self, repo_id, **kw: type("Repo", (), {"repo_id": repo_id})()
+    )
     monkeypatch.setattr(HfApi, "upload_folder", fake_upload_folder)
     policy.config.repo_id = "user/detach_test"
     cfg = TrainPipelineConfig(dataset=DatasetConfig(repo_id="local/metaworld_test"), policy=policy.config)
@@ -350,7 +381,8 @@ def test_push_to_hub_uploads_weights_config_and_model_card(tmp_path, policy, mon
     assert "minilm" in uploaded["card"]
 
 
-# ---- the refinement loop (Algorithm 1), chunked generation and the monolithic baseline -------------------------
+# ---- the refinement loop (Algorithm 1), chunked generation and the monolithic baseline
+# -------------------------
 def _with_nonzero_update_heads(policy: DetachPolicy, seed: int = 0) -> DetachPolicy:
     """Zero-initialised meta-network heads make a fresh step the identity; give them random weights."""
     g = torch.Generator().manual_seed(seed)
@@ -367,7 +399,9 @@ def _refine_once(policy: DetachPolicy, weights, instruction: str):
     row_tokens = [encoder(rows) for encoder, rows in zip(hypernetwork.row_encoders, weights, strict=True)]
     from lerobot_hyper.attention import padding_mask
 
-    return hypernetwork.steps[0](weights, row_tokens, hypernetwork.text_proj(text.tokens), padding_mask(text.mask))
+    return hypernetwork.steps[0](
+        weights, row_tokens, hypernetwork.text_proj(text.tokens), padding_mask(text.mask)
+    )
 
 
 @pytest.mark.parametrize("input_activation", ["algorithm1", "input_neurons"])
@@ -377,12 +411,22 @@ def test_a_refinement_step_changes_weights_depending_on_the_current_weights(inpu
     with torch.no_grad():
         initial = policy.hypernetwork.initial(policy.text_features([TINY_TASKS[0]], "cpu"))
         other = [w + 0.5 * torch.randn_like(w) for w in initial]
-        step_a = [new - old for new, old in zip(_refine_once(policy, initial, TINY_TASKS[0]), initial, strict=True)]
-        step_b = [new - old for new, old in zip(_refine_once(policy, other, TINY_TASKS[0]), other, strict=True)]
-        step_c = [new - old for new, old in zip(_refine_once(policy, initial, TINY_TASKS[1]), initial, strict=True)]
+        step_a = [
+            new - old for new, old in zip(_refine_once(policy, initial, TINY_TASKS[0]), initial, strict=True)
+        ]
+        step_b = [
+            new - old for new, old in zip(_refine_once(policy, other, TINY_TASKS[0]), other, strict=True)
+        ]
+        step_c = [
+            new - old for new, old in zip(_refine_once(policy, initial, TINY_TASKS[1]), initial, strict=True)
+        ]
     assert all(float(d.abs().max()) > 1e-4 for d in step_a), "every layer is updated"
-    assert not all(torch.allclose(a, b) for a, b in zip(step_a, step_b, strict=True)), "the update depends on theta"
-    assert not all(torch.allclose(a, c) for a, c in zip(step_a, step_c, strict=True)), "... and on the instruction"
+    assert not all(torch.allclose(a, b) for a, b in zip(step_a, step_b, strict=True)), (
+        "the update depends on theta"
+    )
+    assert not all(torch.allclose(a, c) for a, c in zip(step_a, step_c, strict=True)), (
+        "... and on the instruction"
+    )
 
 
 def test_tau0_of_algorithm1_reads_the_first_layers_weights():
@@ -393,7 +437,9 @@ def test_tau0_of_algorithm1_reads_the_first_layers_weights():
     omega = torch.randn(1, step.shape.layer(0)[1], 32)
     tau0, tau0_padding = step._initial_activation(omega, text_tokens, padding)
     assert tau0.shape == (1, 5, 32) and torch.equal(tau0_padding, padding)
-    assert not torch.allclose(step._initial_activation(omega + torch.randn_like(omega), text_tokens, padding)[0], tau0)
+    assert not torch.allclose(
+        step._initial_activation(omega + torch.randn_like(omega), text_tokens, padding)[0], tau0
+    )
 
 
 def test_after_one_optimiser_step_every_refinement_module_gets_a_gradient():
@@ -401,7 +447,8 @@ def test_after_one_optimiser_step_every_refinement_module_gets_a_gradient():
     policy = DetachPolicy(small_config(num_refinement_steps=2))
     optimizer = torch.optim.AdamW(policy.get_optim_params(), lr=policy.config.optimizer_lr)
     policy.forward(random_batch())[0].backward()
-    optimizer.step()  # the zero-initialised meta-network heads move off zero: gradients now reach every module
+    # The zero-initialised meta-network heads move off zero: gradients now reach every module.
+    optimizer.step()
     optimizer.zero_grad()
     policy.forward(random_batch(seed=1))[0].backward()
     for index, step in enumerate(policy.hypernetwork.steps):
@@ -435,7 +482,8 @@ def test_monolithic_baseline_fuses_the_instruction_into_one_shared_mlp():
     policy = DetachPolicy(small_config(hypernetwork="monolithic"))
     detach = DetachPolicy(small_config())
     text_dim = policy.text_features.encoder.dim
-    # Same width and depth as detach's target MLP; its first layer also reads the pooled instruction embedding.
+    # Same width and depth as detach's target MLP; its first layer also reads the pooled instruction
+    # embedding.
     assert policy.target_shape.dims[1:] == detach.target_shape.dims[1:]
     assert policy.target_shape.dims[0] == detach.target_shape.dims[0] + text_dim
     assert sum(p.numel() for p in policy.hypernetwork.parameters()) == policy.target_shape.num_parameters
@@ -465,8 +513,10 @@ def test_camera_keys_select_the_cameras_the_policy_sees():
 
 
 def test_generated_rows_start_diverse_not_rank_collapsed():
-    """Row tokens that share most of their content generate near rank-1 weight matrices (every hidden unit the same
-    feature), which behaviour cloning cannot train out of; generated layers must start like a standard init."""
+    """Row tokens that share most of their content generate near rank-1 weight matrices (every hidden unit the
+    same feature), which behaviour cloning cannot train out of; generated layers must start like a standard
+    init.
+    """
     torch.manual_seed(0)
     policy = DetachPolicy(small_config(target_hidden_dim=64))
     with torch.no_grad():
@@ -482,18 +532,28 @@ def test_generated_rows_start_diverse_not_rank_collapsed():
 
 @pytest.mark.parametrize("overrides", [{"num_refinement_steps": 0}, {"num_refinement_steps": 2}, {}])
 def test_generated_policy_fits_a_two_task_mapping_like_a_plain_mlp(overrides, tmp_path):
-    """Behaviour cloning of a deterministic two-task mapping (tests/conftest.py): the generated MLP must fit it as a
-    directly trained MLP of the same size does (the monolithic baseline), at an ordinary learning rate."""
+    """Behaviour cloning of a deterministic two-task mapping (tests/conftest.py): the generated MLP must fit
+    it as a directly trained MLP of the same size does (the monolithic baseline), at an ordinary learning
+    rate.
+    """
     dataset = make_tiny_dataset(tmp_path / "tiny", num_episodes_per_task=4, with_image=False)
     losses = {}
     for name, extra in (("generated", overrides), ("monolithic", {"hypernetwork": "monolithic"})):
         torch.manual_seed(0)
-        config = DetachConfig(**{**SMALL_DETACH_OVERRIDES, "chunk_size": 1, "n_action_steps": 1,
-                                 "target_hidden_dim": 64, **extra})
+        config = DetachConfig(
+            **{
+                **SMALL_DETACH_OVERRIDES,
+                "chunk_size": 1,
+                "n_action_steps": 1,
+                "target_hidden_dim": 64,
+                **extra,
+            }
+        )
         policy = make_policy(config, ds_meta=dataset.meta)
         preprocessor, _ = make_pre_post_processors(config, dataset_stats=dataset.meta.stats)
-        loader = torch.utils.data.DataLoader(dataset, batch_size=32, shuffle=True,
-                                             generator=torch.Generator().manual_seed(0))
+        loader = torch.utils.data.DataLoader(
+            dataset, batch_size=32, shuffle=True, generator=torch.Generator().manual_seed(0)
+        )
         batches = [preprocessor(batch) for batch in loader]
         optimizer = torch.optim.AdamW(policy.get_optim_params(), lr=1e-3)
         history = []

@@ -1,4 +1,5 @@
-"""Gen-HypRL: the policy zoo, the three stages, acting, and the CLIs (real LeRobotDatasets, LeRobot, MuJoCo)."""
+"""Gen-HypRL: the policy zoo, the three stages, acting, and the CLIs (real LeRobotDatasets, LeRobot,
+MuJoCo)."""
 
 import json
 import shutil
@@ -46,9 +47,18 @@ def run_cli(main, *argv: str) -> None:
 def zoo_root(tiny_dataset_root, tmp_path_factory):
     root = tmp_path_factory.mktemp("zoo") / "tiny_zoo"
     run_cli(
-        zoo_main, "--source=bc", f"--dataset.repo_id={REPO_ID}", f"--dataset.root={tiny_dataset_root}",
-        f"--output_dir={root}", "--steps=120", "--save_from_step=40", "--save_every=40", "--seeds_per_task=2",
-        "--hidden_dim=16", "--image_size=4", "--optimizer.lr=3e-3",
+        zoo_main,
+        "--source=bc",
+        f"--dataset.repo_id={REPO_ID}",
+        f"--dataset.root={tiny_dataset_root}",
+        f"--output_dir={root}",
+        "--steps=120",
+        "--save_from_step=40",
+        "--save_every=40",
+        "--seeds_per_task=2",
+        "--hidden_dim=16",
+        "--image_size=4",
+        "--optimizer.lr=3e-3",
     )
     return root
 
@@ -63,25 +73,34 @@ def one_thread():
 
 
 def make_gen_policy(stage: str, zoo, dataset_root, repo_id: str = REPO_ID, **overrides):
-    """A gen_hyprl on the tiny behaviour-cloning zoo, which has no rollouts: its demos are paired by task unless
+    """A gen_hyprl on the tiny behaviour-cloning zoo, which has no rollouts: its demos are paired by task
+    unless
     `overrides` say otherwise."""
     torch.manual_seed(0)
-    config = GenHypRLConfig(stage=stage, zoo_path=str(zoo), device="cpu", push_to_hub=False,
-                            **{**SMALL, "pairing": "task", **overrides})
+    config = GenHypRLConfig(
+        stage=stage,
+        zoo_path=str(zoo),
+        device="cpu",
+        push_to_hub=False,
+        **{**SMALL, "pairing": "task", **overrides},
+    )
     return make_policy(config, ds_meta=LeRobotDatasetMetadata(repo_id, root=dataset_root))
 
 
 def frame_batches(dataset_root, batch_size: int, seed: int = 0):
     """Random batches of the dataset's frames, holding the keys gen_hyprl reads from them (`episode_index`,
-    `task`); skipping image decoding keeps hundreds of steps cheap (the CLI test runs lerobot-train's loader)."""
+    `task`); skipping image decoding keeps hundreds of steps cheap (the CLI test runs lerobot-train's loader).
+    """
     dataset = LeRobotDataset(REPO_ID, root=dataset_root)
     columns = dataset.hf_dataset.select_columns(["episode_index", "task_index"]).with_format("torch")[:]
     task_of_index = {int(index): task for task, index in dataset.meta.tasks["task_index"].items()}
     generator = torch.Generator().manual_seed(seed)
     while True:
         frames = torch.randint(len(columns["episode_index"]), (batch_size,), generator=generator)
-        yield {"episode_index": columns["episode_index"][frames],
-               "task": [task_of_index[int(i)] for i in columns["task_index"][frames]]}
+        yield {
+            "episode_index": columns["episode_index"][frames],
+            "task": [task_of_index[int(i)] for i in columns["task_index"][frames]],
+        }
 
 
 def train(policy, dataset_root, steps: int, batch_size: int = 16) -> list[float]:
@@ -121,8 +140,10 @@ def test_zoo_holds_checkpoints_of_one_architecture(zoo_root, tiny_dataset_root):
     last = {e.instruction: zoo.load_weights(e) for e in entries if e.step == ZOO_STEPS[-1] and e.seed == 0}
     for task in TINY_TASKS:
         frames = torch.tensor([t == task for t in batch["task"]])
-        errors = {other: (act(features[frames], w, zoo.architecture) - batch["action"][frames]).square().mean()
-                  for other, w in last.items()}
+        errors = {
+            other: (act(features[frames], w, zoo.architecture) - batch["action"][frames]).square().mean()
+            for other, w in last.items()
+        }
         assert errors[task] < 0.5 * min(v for k, v in errors.items() if k != task)
 
 
@@ -189,16 +210,24 @@ def test_autoencoder_reconstructs_zoo_parameters(zoo_root, tiny_dataset_root):
     policy.eval()
     with torch.no_grad():
         latents = policy.autoencoder.encode(parameters)
-        assert latents.shape == (len(parameters), 2, SMALL["autoencoder_latent_dim"])  # chunks: layer 0 | layers 1-2
+        assert latents.shape == (
+            len(parameters),
+            2,
+            SMALL["autoencoder_latent_dim"],
+        )  # chunks: layer 0 | layers 1-2
         reconstruction = policy.autoencoder.decode(latents)
     zoo_mean = parameters.mean(0, keepdim=True).expand_as(parameters).contiguous()
     assert (reconstruction - parameters).norm() < 0.1 * parameters.norm()
-    assert (reconstruction - parameters).norm() < 0.2 * (zoo_mean - parameters).norm()  # each policy, not the mean
+    assert (reconstruction - parameters).norm() < 0.2 * (
+        zoo_mean - parameters
+    ).norm()  # each policy, not the mean
     # The decoded policies act like the zoo's.
     features = policy.featurizer(dataset_batch(tiny_dataset_root, size=24))
     group = torch.arange(24) % len(parameters)
-    actions = {name: act(features, unflatten_weights(flat, zoo.architecture.shape), zoo.architecture, group)
-               for name, flat in [("zoo", parameters), ("decoded", reconstruction), ("mean", zoo_mean)]}
+    actions = {
+        name: act(features, unflatten_weights(flat, zoo.architecture.shape), zoo.architecture, group)
+        for name, flat in [("zoo", parameters), ("decoded", reconstruction), ("mean", zoo_mean)]
+    }
     gap = (actions["decoded"] - actions["zoo"]).abs().mean()
     assert gap < 0.05 and gap < 0.2 * (actions["mean"] - actions["zoo"]).abs().mean()
 
@@ -224,7 +253,9 @@ def test_generator_output_decodes_to_runnable_policies(zoo_root, tiny_dataset_ro
     weights = policy.policies_for(TINY_TASKS[0])
     check_weights_match(weights, MLPShape(ZOO_DIMS))
     assert all(w.shape[0] == 3 for w in weights)
-    assert not torch.equal(flatten_weights(weights)[0], flatten_weights(weights)[1])  # noise -> diverse policies
+    assert not torch.equal(
+        flatten_weights(weights)[0], flatten_weights(weights)[1]
+    )  # noise -> diverse policies
 
     batch = dataset_batch(tiny_dataset_root, size=5)
     policy.reset()
@@ -243,7 +274,9 @@ def test_hypformer_loss_falls(zoo_root, tiny_dataset_root):
     policy = make_gen_policy("hypformer", zoo_root, tiny_dataset_root)
     losses = train(policy, tiny_dataset_root, steps=300)
     assert sum(losses[-10:]) < 0.6 * sum(losses[:10])
-    assert not policy.generator.training  # frozen stages stay in eval mode under lerobot-train's policy.train()
+    assert (
+        not policy.generator.training
+    )  # frozen stages stay in eval mode under lerobot-train's policy.train()
 
 
 def test_unseen_task_uses_a_prompt_demonstration(zoo_root, tiny_dataset_root):
@@ -278,8 +311,12 @@ def test_unseen_task_uses_a_prompt_demonstration(zoo_root, tiny_dataset_root):
 
 @pytest.mark.parametrize(
     ("field", "value", "message"),
-    [("stage", "diffusion", "expected one of"), ("condition", "text", "expected one of"),
-     ("num_sampled_policies", 0, ">= 1"), ("hypformer_num_heads", 3, "divisible")],
+    [
+        ("stage", "diffusion", "expected one of"),
+        ("condition", "text", "expected one of"),
+        ("num_sampled_policies", 0, ">= 1"),
+        ("hypformer_num_heads", 3, "divisible"),
+    ],
 )
 def test_bad_config_is_refused(field, value, message):
     with pytest.raises(ValueError, match=message):
@@ -288,9 +325,9 @@ def test_bad_config_is_refused(field, value, message):
 
 @pytest.mark.slow
 def test_train_all_stages_and_eval_on_metaworld_through_the_clis(metaworld_sac_zoo, tmp_path):
-    """The paper's pipeline through the CLIs: a SAC zoo on Meta-World's state with each policy's own rollout ->
-    four lerobot-train stages on those rollouts -> lerobot-eval in mw_multitask (state only), each sampled policy
-    generated from a prompt demo recorded past success by lerobot-hyper-record."""
+    """The paper's pipeline through the CLIs: a SAC zoo on Meta-World's state with each policy's own rollout
+    -> four lerobot-train stages on those rollouts -> lerobot-eval in mw_multitask (state only), each sampled
+    policy generated from a prompt demo recorded past success by lerobot-hyper-record."""
     from lerobot.scripts.lerobot_eval import main as eval_main
     from lerobot.scripts.lerobot_train import main as train_main
 
@@ -298,27 +335,65 @@ def test_train_all_stages_and_eval_on_metaworld_through_the_clis(metaworld_sac_z
 
     zoo = PolicyZoo(metaworld_sac_zoo)
     prompts = tmp_path / "prompts"
-    run_cli(record_main, "--env.task=reach-v3", f"--dataset.root={prompts}", "--obs_type=agent_pos",
-            "--full_state=true", "--episodes_per_task=2", "--post_success_steps=3", "--dataset.repo_id=local/prompts")
+    run_cli(
+        record_main,
+        "--env.task=reach-v3",
+        f"--dataset.root={prompts}",
+        "--obs_type=agent_pos",
+        "--full_state=true",
+        "--episodes_per_task=2",
+        "--post_success_steps=3",
+        "--dataset.repo_id=local/prompts",
+    )
     sizes = [f"--policy.{k}={json.dumps(v) if isinstance(v, list) else v}" for k, v in SMALL.items()]
-    data = [f"--dataset.repo_id={zoo.manifest.rollouts_repo_id}", f"--dataset.root={zoo.rollouts_root}",
-            "--batch_size=8", "--steps=6", "--save_freq=6", "--num_workers=0", "--policy.push_to_hub=false"]
+    data = [
+        f"--dataset.repo_id={zoo.manifest.rollouts_repo_id}",
+        f"--dataset.root={zoo.rollouts_root}",
+        "--batch_size=8",
+        "--steps=6",
+        "--save_freq=6",
+        "--num_workers=0",
+        "--policy.push_to_hub=false",
+    ]
     previous = None
     for stage in ("autoencoder", "embedding", "hyplatent", "hypformer"):
-        start = ["--policy.type=gen_hyprl", f"--policy.zoo_path={metaworld_sac_zoo}", "--policy.device=cpu", *sizes] \
-            if previous is None else [f"--policy.path={previous}"]
+        start = (
+            [
+                "--policy.type=gen_hyprl",
+                f"--policy.zoo_path={metaworld_sac_zoo}",
+                "--policy.device=cpu",
+                *sizes,
+            ]
+            if previous is None
+            else [f"--policy.path={previous}"]
+        )
         run_cli(train_main, *start, f"--policy.stage={stage}", *data, f"--output_dir={tmp_path / stage}")
         previous = tmp_path / stage / "checkpoints" / "last" / "pretrained_model"
         config = json.loads((previous / "config.json").read_text())
         assert (config["stage"], config["pairing"], config["behaviour_condition"]) == (
-            stage, "own_rollout", "trajectory_and_post_success")
+            stage,
+            "own_rollout",
+            "trajectory_and_post_success",
+        )
 
     out = tmp_path / "eval"
-    run_cli(eval_main, f"--policy.path={previous}", "--policy.num_sampled_policies=2",
-            "--policy.prompt_dataset_repo_id=local/prompts", f"--policy.prompt_dataset_root={prompts}",
-            "--env.type=mw_multitask", "--env.task=reach-v3", "--env.obs_type=agent_pos", "--env.full_state=true",
-            f"--env.episode_length={EVAL_STEPS}", "--env.observation_size=32", "--env.render_size=32",
-            "--eval.n_episodes=2", "--eval.batch_size=2", f"--output_dir={out}")
+    run_cli(
+        eval_main,
+        f"--policy.path={previous}",
+        "--policy.num_sampled_policies=2",
+        "--policy.prompt_dataset_repo_id=local/prompts",
+        f"--policy.prompt_dataset_root={prompts}",
+        "--env.type=mw_multitask",
+        "--env.task=reach-v3",
+        "--env.obs_type=agent_pos",
+        "--env.full_state=true",
+        f"--env.episode_length={EVAL_STEPS}",
+        "--env.observation_size=32",
+        "--env.render_size=32",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=2",
+        f"--output_dir={out}",
+    )
     info = json.loads((out / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 2
     assert [row["task_group"] for row in info["per_task"]] == ["reach-v3"]
@@ -330,8 +405,13 @@ def test_train_all_stages_and_eval_on_metaworld_through_the_clis(metaworld_sac_z
 def rollout_policy(stage: str, zoo_root, dataset_root=None, repo_id=None, **overrides):
     """A gen_hyprl on a zoo with rollouts, trained (by default) on that zoo's rollouts dataset."""
     zoo = PolicyZoo(zoo_root)
-    return make_gen_policy(stage, zoo_root, dataset_root or zoo.rollouts_root,
-                           repo_id=repo_id or zoo.manifest.rollouts_repo_id, **{"pairing": "own_rollout", **overrides})
+    return make_gen_policy(
+        stage,
+        zoo_root,
+        dataset_root or zoo.rollouts_root,
+        repo_id=repo_id or zoo.manifest.rollouts_repo_id,
+        **{"pairing": "own_rollout", **overrides},
+    )
 
 
 def test_each_zoo_policy_trains_with_its_own_rollout(metaworld_sac_zoo):
@@ -369,8 +449,13 @@ def test_own_rollout_pairing_refuses_episodes_its_policies_did_not_produce(metaw
     rollouts = LeRobotDataset(zoo.manifest.rollouts_repo_id, root=zoo.rollouts_root)
     keys = ["observation.state", "observation.environment_state", "action"]
     features = {key: rollouts.meta.features[key] for key in keys}
-    other = LeRobotDataset.create(repo_id="local/other", fps=rollouts.meta.fps, root=tmp_path / "other",
-                                  features=features, use_videos=False)
+    other = LeRobotDataset.create(
+        repo_id="local/other",
+        fps=rollouts.meta.fps,
+        root=tmp_path / "other",
+        features=features,
+        use_videos=False,
+    )
     frames = rollouts.hf_dataset.with_format("numpy")[:]
     tasks = {int(i): task for task, i in rollouts.meta.tasks["task_index"].items()}
     for episode in range(rollouts.meta.total_episodes):
@@ -380,18 +465,30 @@ def test_own_rollout_pairing_refuses_episodes_its_policies_did_not_produce(metaw
             other.add_frame({**frame, "task": tasks[int(frames["task_index"][row])]})
         other.save_episode()
     other.finalize()
-    policy = rollout_policy("autoencoder", metaworld_sac_zoo, dataset_root=tmp_path / "other", repo_id="local/other")
-    with pytest.raises(ValueError, match=r"Episode \d+ of dataset local/other was not produced by .*actions differ"):
+    policy = rollout_policy(
+        "autoencoder", metaworld_sac_zoo, dataset_root=tmp_path / "other", repo_id="local/other"
+    )
+    with pytest.raises(
+        ValueError, match=r"Episode \d+ of dataset local/other was not produced by .*actions differ"
+    ):
         policy.forward({"episode_index": torch.tensor([0]), "task": [zoo.manifest.entries[0].instruction]})
 
 
 @pytest.mark.parametrize("weight", [0.0, 1000.0])
-def test_hyplatent_is_eqs_3_to_5_unless_the_authors_mse_term_is_switched_on(zoo_root, tiny_dataset_root, weight):
+def test_hyplatent_is_eqs_3_to_5_unless_the_authors_mse_term_is_switched_on(
+    zoo_root, tiny_dataset_root, weight
+):
     policy = make_gen_policy("hyplatent", zoo_root, tiny_dataset_root, generator_reconstruction_weight=weight)
     policy.train()
-    loss, logs = policy.forward(next(frame_batches(tiny_dataset_root, batch_size=8)))  # a discriminator step too
-    expected = (logs["generator_adversarial"] + 1e3 * logs["auxiliary"] + logs["discriminator"]
-                + weight * logs["generator_reconstruction"])
+    loss, logs = policy.forward(
+        next(frame_batches(tiny_dataset_root, batch_size=8))
+    )  # a discriminator step too
+    expected = (
+        logs["generator_adversarial"]
+        + 1e3 * logs["auxiliary"]
+        + logs["discriminator"]
+        + weight * logs["generator_reconstruction"]
+    )
     assert loss.item() == pytest.approx(expected, rel=1e-5) and logs["generator_reconstruction"] > 0
     # Q, the auxiliary head reconstructing tau_e, is a 2-layer MLP.
     linears = [m for m in policy.discriminator.auxiliary_head if isinstance(m, torch.nn.Linear)]
@@ -401,22 +498,29 @@ def test_hyplatent_is_eqs_3_to_5_unless_the_authors_mse_term_is_switched_on(zoo_
     ]
 
 
-@pytest.mark.parametrize(("behaviour_condition", "dim"), [("trajectory_and_post_success", 16), ("trajectory", 8)])
+@pytest.mark.parametrize(
+    ("behaviour_condition", "dim"), [("trajectory_and_post_success", 16), ("trajectory", 8)]
+)
 def test_the_condition_is_h_and_v_or_h_alone(zoo_root, tiny_dataset_root, behaviour_condition, dim):
-    policy = make_gen_policy("hyplatent", zoo_root, tiny_dataset_root, behaviour_condition=behaviour_condition)
+    policy = make_gen_policy(
+        "hyplatent", zoo_root, tiny_dataset_root, behaviour_condition=behaviour_condition
+    )
     train(policy, tiny_dataset_root, steps=1)
     data = policy._training_data()
     with torch.no_grad():
         h = policy.behaviour.embed_trajectory(data.episodes.trajectories)
         v = policy.behaviour.embed_final_states(data.episodes.final_states)
     raw = torch.cat([h, v], dim=1) if dim == 16 else h
-    assert policy.seen_conditions.shape == (len(TINY_TASKS), dim) and policy.generator.lift.in_features == 8 + dim
+    assert (
+        policy.seen_conditions.shape == (len(TINY_TASKS), dim)
+        and policy.generator.lift.in_features == 8 + dim
+    )
     torch.testing.assert_close(policy._episode_conditions, policy.condition_normalizer.normalize(raw))
 
 
 def test_a_hub_zoo_is_pinned_to_the_commit_it_was_read_at(zoo_root, tiny_dataset_root, tmp_path):
-    """A zoo given as a Hub repo id is read from huggingface_hub's cache (offline here) and its commit is stored in
-    the checkpoint's config, so later stages and reloads read the same files."""
+    """A zoo given as a Hub repo id is read from huggingface_hub's cache (offline here) and its commit is
+    stored in the checkpoint's config, so later stages and reloads read the same files."""
     from huggingface_hub import constants
 
     commit = "0123456789abcdef0123456789abcdef01234567"
@@ -430,7 +534,9 @@ def test_a_hub_zoo_is_pinned_to_the_commit_it_was_read_at(zoo_root, tiny_dataset
         assert policy.config.zoo_revision == commit
         policy.save_pretrained(tmp_path / "checkpoint")
         assert json.loads((tmp_path / "checkpoint" / "config.json").read_text())["zoo_revision"] == commit
-        loss, _ = policy.forward(next(frame_batches(tiny_dataset_root, batch_size=4)))  # reads the pinned files
+        loss, _ = policy.forward(
+            next(frame_batches(tiny_dataset_root, batch_size=4))
+        )  # reads the pinned files
         assert torch.isfinite(loss)
     finally:
         shutil.rmtree(repo)

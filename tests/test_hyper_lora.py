@@ -1,4 +1,5 @@
-"""Hyper-LoRA on real LeRobot base policies (ACT, DeTaCH) built on a real tiny LeRobotDataset, through the real CLIs.
+"""Hyper-LoRA on real LeRobot base policies (ACT, DeTaCH) built on a real tiny LeRobotDataset, through the
+real CLIs.
 
 Measured trainable parameter counts are printed (run with -s); at the paper's scale they are compared with
 MT-LoRA's in tests/test_mt_lora.py.
@@ -49,7 +50,10 @@ def hyper_lora(base_dir: str, **overrides) -> HyperLoraPolicy:
 
 def select(batch: dict, rows: list[int]) -> dict:
     return {
-        key: value[rows] if isinstance(value, torch.Tensor) else [value[i] for i in rows] if isinstance(value, list)
+        key: value[rows]
+        if isinstance(value, torch.Tensor)
+        else [value[i] for i in rows]
+        if isinstance(value, list)
         else value
         for key, value in batch.items()
     }
@@ -71,15 +75,22 @@ def instruction_rows(batch: dict) -> dict[str, list[int]]:
     return rows
 
 
-# ---- the shared per-sample LoRA core --------------------------------------------------------------------------
+# ---- the shared per-sample LoRA core
+# --------------------------------------------------------------------------
 @pytest.mark.parametrize("layout", ["(B, in)", "(B, T, in)", "(T, B, in)"])
-@pytest.mark.parametrize(("in_features", "out_features", "strategy"), [(6, 5, "grouped"), (128, 96, "masked")])
+@pytest.mark.parametrize(
+    ("in_features", "out_features", "strategy"), [(6, 5, "grouped"), (128, 96, "masked")]
+)
 def test_batched_lora_gives_each_sample_its_adapter(layout, in_features, out_features, strategy):
     torch.manual_seed(0)
     model = nn.Sequential(nn.Linear(in_features, out_features)).requires_grad_(False)
     batch_axis = 1 if layout == "(T, B, in)" else 0
     lora = BatchedLoRA(model, find_lora_targets(model, r"0"), batch_axis=batch_axis)
-    shape = {"(B, in)": (7, in_features), "(B, T, in)": (7, 3, in_features), "(T, B, in)": (3, 7, in_features)}
+    shape = {
+        "(B, in)": (7, in_features),
+        "(B, T, in)": (7, 3, in_features),
+        "(T, B, in)": (3, 7, in_features),
+    }
     x = torch.randn(*shape[layout])
     down, up = torch.randn(3, 2, in_features), torch.randn(3, out_features, 2)
     masked_work = 3 * 2 * (in_features + out_features) <= MASKED_MAX_EXTRA_WORK * in_features * out_features
@@ -89,7 +100,8 @@ def test_batched_lora_gives_each_sample_its_adapter(layout, in_features, out_fea
         adapted = model(x)
     rows_first = x if batch_axis == 0 else x.transpose(0, 1)
     expected = [
-        model(rows_first[k]) + 0.5 * rows_first[k] @ (up[a] @ down[a]).T for k, a in enumerate(sample_index.tolist())
+        model(rows_first[k]) + 0.5 * rows_first[k] @ (up[a] @ down[a]).T
+        for k, a in enumerate(sample_index.tolist())
     ]
     torch.testing.assert_close(adapted, torch.stack(expected, dim=batch_axis), rtol=1e-4, atol=1e-4)
     base_out = nn.functional.linear(x, model[0].weight, model[0].bias)
@@ -113,7 +125,9 @@ def test_batched_lora_routes_per_instruction_calls_and_rejects_other_row_counts(
     lora = BatchedLoRA(net, find_lora_targets(net, r"layer"))
     lora.route_instruction_method(net, PerInstructionNet.generate)
     down, up = torch.randn(3, 1, 4), torch.randn(3, 4, 1)
-    adapters = LowRankAdapters({"layer": down}, {"layer": up}, ["a", "b", "c"], torch.tensor([0, 1, 2, 2, 1]), 1.0)
+    adapters = LowRankAdapters(
+        {"layer": down}, {"layer": up}, ["a", "b", "c"], torch.tensor([0, 1, 2, 2, 1]), 1.0
+    )
     with lora.applied(adapters):
         per_call = [net.generate([text]) for text in "cab"]  # one instruction per call, in any order
         together = net.generate(["b", "a"])
@@ -126,7 +140,8 @@ def test_batched_lora_routes_per_instruction_calls_and_rejects_other_row_counts(
 
 
 def test_detach_declares_the_per_instruction_base_protocol(base_dirs):
-    """hyper_lora routes detach's adapted layers and drops its caches through the protocol the base declares: a
+    """hyper_lora routes detach's adapted layers and drops its caches through the protocol the base declares:
+    a
     renamed method or a lost declaration fails here, not at run time."""
     from lerobot_policy_hyper.detach.modeling_detach import DetachPolicy
 
@@ -161,14 +176,32 @@ def test_find_lora_targets_layer_index_kind_and_errors(base_dirs):
 
 @pytest.mark.parametrize(
     ("policy_type", "name", "layer", "kind"),
-    [  # module names of LeRobot's SmolVLA / pi0 (as built with transformers 4.57), checked without their weights
-        ("smolvla", "model.vlm_with_expert.vlm.model.text_model.layers.3.mlp.gate_proj",
-         "vlm.model.text_model.layers.3", "gate_proj"),
-        ("smolvla", "model.vlm_with_expert.lm_expert.layers.3.mlp.down_proj", "lm_expert.layers.3", "down_proj"),
-        ("pi0", "model.paligemma_with_expert.paligemma.model.language_model.layers.0.mlp.up_proj",
-         "paligemma.model.language_model.layers.0", "up_proj"),
-        ("pi05", "model.paligemma_with_expert.gemma_expert.model.layers.17.mlp.gate_proj",
-         "gemma_expert.model.layers.17", "gate_proj"),
+    # Module names of LeRobot's SmolVLA / pi0 (built with transformers 4.57), checked without their weights.
+    [
+        (
+            "smolvla",
+            "model.vlm_with_expert.vlm.model.text_model.layers.3.mlp.gate_proj",
+            "vlm.model.text_model.layers.3",
+            "gate_proj",
+        ),
+        (
+            "smolvla",
+            "model.vlm_with_expert.lm_expert.layers.3.mlp.down_proj",
+            "lm_expert.layers.3",
+            "down_proj",
+        ),
+        (
+            "pi0",
+            "model.paligemma_with_expert.paligemma.model.language_model.layers.0.mlp.up_proj",
+            "paligemma.model.language_model.layers.0",
+            "up_proj",
+        ),
+        (
+            "pi05",
+            "model.paligemma_with_expert.gemma_expert.model.layers.17.mlp.gate_proj",
+            "gemma_expert.model.layers.17",
+            "gate_proj",
+        ),
     ],
 )
 def test_default_targets_of_vla_bases_are_their_transformer_mlps(policy_type, name, layer, kind):
@@ -177,15 +210,18 @@ def test_default_targets_of_vla_bases_are_their_transformer_mlps(policy_type, na
     assert not re.fullmatch(default_lora_targets(policy_type).pattern, name.replace("mlp", "self_attn"))
 
 
-# ---- the policy ------------------------------------------------------------------------------------------------
+# ---- the policy
+# ------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("base_type", ["act", "detach"])
 def test_untrained_hyper_lora_is_bit_identical_to_the_base(base_type, base_dirs, tiny_dataset_root):
     policy = hyper_lora(base_dirs[base_type])
     batch = mixed_batch(policy.config, tiny_dataset_root)
     base = get_policy_class(base_type).from_pretrained(base_dirs[base_type])
     assert torch.equal(policy.predict_action_chunk(batch), base.predict_action_chunk(batch))
-    print(f"\nhyper_lora on tiny {base_type}: {len(policy.targets)} adapted layers, "
-          f"{count_parameters(policy):,} trainable parameters")
+    print(
+        f"\nhyper_lora on tiny {base_type}: {len(policy.targets)} adapted layers, "
+        f"{count_parameters(policy):,} trainable parameters"
+    )
 
 
 def test_gradients_reach_only_the_hypernetwork_and_named_base_modules(base_dirs, tiny_dataset_root):
@@ -204,14 +240,20 @@ def test_gradients_reach_only_the_hypernetwork_and_named_base_modules(base_dirs,
     assert all(not p.requires_grad and p.grad is None for p in text_encoder.parameters())
     assert not any(name.startswith("text") for name in policy.state_dict()), "the text encoder is not saved"
     heads = policy.hypernetwork.heads.values()
-    assert all(h.linear.weight.grad[h.rank * h.in_features :].abs().sum() > 0 for h in heads), "W_up learns at once"
-    assert {id(p) for p in policy.get_optim_params()} == {id(p) for p in policy.parameters() if p.requires_grad}
+    assert all(h.linear.weight.grad[h.rank * h.in_features :].abs().sum() > 0 for h in heads), (
+        "W_up learns at once"
+    )
+    assert {id(p) for p in policy.get_optim_params()} == {
+        id(p) for p in policy.parameters() if p.requires_grad
+    }
     with pytest.raises(ValueError, match="no sub-module 'model.nope'"):
         hyper_lora(base_dirs["act"], trainable_base_modules=["model.nope"])
 
 
 @pytest.mark.parametrize("context_encoder", ["transformer", "mlp"])
-def test_mixed_batch_gives_each_sample_its_instructions_adapter_act(context_encoder, base_dirs, tiny_dataset_root):
+def test_mixed_batch_gives_each_sample_its_instructions_adapter_act(
+    context_encoder, base_dirs, tiny_dataset_root
+):
     policy = hyper_lora(base_dirs["act"], context_encoder=context_encoder)
     perturb_heads(policy)
     batch = mixed_batch(policy.config, tiny_dataset_root)
@@ -222,13 +264,18 @@ def test_mixed_batch_gives_each_sample_its_instructions_adapter_act(context_enco
         alone = policy.predict_action_chunk(select(batch, task_rows))
         torch.testing.assert_close(mixed[task_rows], alone, rtol=1e-5, atol=1e-5)
     swapped = dict(batch, task=[next(t for t in rows if t != task) for task in batch["task"]])
-    assert not torch.allclose(policy.predict_action_chunk(swapped), mixed), "the instruction changes the adapter"
+    assert not torch.allclose(policy.predict_action_chunk(swapped), mixed), (
+        "the instruction changes the adapter"
+    )
     base = get_policy_class("act").from_pretrained(base_dirs["act"])
-    assert not torch.allclose(base.predict_action_chunk(batch), mixed), "the adapters change the base's actions"
+    assert not torch.allclose(base.predict_action_chunk(batch), mixed), (
+        "the adapters change the base's actions"
+    )
 
 
 def test_mixed_batch_gives_each_sample_its_instructions_adapter_detach(base_dirs, tiny_dataset_root):
-    """DeTaCH's adapted layers run once per distinct instruction (its hypernetwork); compare per-sample losses."""
+    """DeTaCH's adapted layers run once per distinct instruction (its hypernetwork); compare per-sample
+    losses."""
     policy = hyper_lora(base_dirs["detach"])
     perturb_heads(policy)
     policy.eval()
@@ -246,7 +293,8 @@ def test_mixed_batch_gives_each_sample_its_instructions_adapter_detach(base_dirs
 def test_adapters_are_cached_per_instruction_and_refreshed_when_the_hypernetwork_changes(
     base_type, base_dirs, tiny_dataset_root
 ):
-    """DeTaCH also caches its generated weights per instruction: those must not outlive the adapters either."""
+    """DeTaCH also caches its generated weights per instruction: those must not outlive the adapters
+    either."""
     policy = hyper_lora(base_dirs[base_type])
     perturb_heads(policy)
     batch = select(mixed_batch(policy.config, tiny_dataset_root), [0, 2])
@@ -296,7 +344,9 @@ def test_missing_unknown_and_adapter_base_paths_give_clear_errors(tmp_path, base
     with pytest.raises(FileNotFoundError, match="has no config.json"):
         HyperLoraConfig(base_policy_path=str(tmp_path))
     (tmp_path / "config.json").write_text(json.dumps({"type": "not_a_policy"}))
-    with pytest.raises(ValueError, match="type 'not_a_policy', which is not a registered LeRobot policy type"):
+    with pytest.raises(
+        ValueError, match="type 'not_a_policy', which is not a registered LeRobot policy type"
+    ):
         HyperLoraConfig(base_policy_path=str(tmp_path))
     with pytest.raises(ValueError, match="base_policy_path is required"):
         HyperLoraConfig()
@@ -311,10 +361,15 @@ def test_missing_unknown_and_adapter_base_paths_give_clear_errors(tmp_path, base
 
 def test_cli_reports_a_missing_base(tiny_dataset_root, tmp_path):
     with pytest.raises(AssertionError, match="base_policy_path='/no/such/ckpt' does not exist"):
-        train_cli(["--policy.type=hyper_lora", "--policy.base_policy_path=/no/such/ckpt"], tiny_dataset_root, tmp_path)
+        train_cli(
+            ["--policy.type=hyper_lora", "--policy.base_policy_path=/no/such/ckpt"],
+            tiny_dataset_root,
+            tmp_path,
+        )
 
 
-# ---- the CLIs --------------------------------------------------------------------------------------------------
+# ---- the CLIs
+# --------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def trained_checkpoints(base_dirs, tiny_dataset_root, tmp_path_factory) -> dict[str, str]:
     """`lerobot-train --policy.type=hyper_lora` on each base; the base checkpoints are deleted afterwards."""
@@ -325,8 +380,13 @@ def trained_checkpoints(base_dirs, tiny_dataset_root, tmp_path_factory) -> dict[
         shutil.copytree(base_dir, base_copy)
         checkpoints[base_type] = str(
             train_cli(
-                ["--policy.type=hyper_lora", f"--policy.base_policy_path={base_copy}", "--policy.text_encoder=minilm"],
-                tiny_dataset_root, root / "train",
+                [
+                    "--policy.type=hyper_lora",
+                    f"--policy.base_policy_path={base_copy}",
+                    "--policy.text_encoder=minilm",
+                ],
+                tiny_dataset_root,
+                root / "train",
             )
         )
         shutil.rmtree(base_copy)
@@ -338,17 +398,30 @@ def test_trained_checkpoint_evaluates_on_its_own(base_type, trained_checkpoints)
     info = short_eval(trained_checkpoints[base_type])
     assert info["overall"]["n_episodes"] == 1
     config = json.loads(open(f"{trained_checkpoints[base_type]}/config.json").read())
-    assert config["type"] == "hyper_lora" and config["base_embedded"] and config["base_config"]["type"] == base_type
+    assert (
+        config["type"] == "hyper_lora"
+        and config["base_embedded"]
+        and config["base_config"]["type"] == base_type
+    )
 
 
 @pytest.mark.slow
 def test_lerobot_eval_runs_a_trained_checkpoint(trained_checkpoints, tmp_path):
-    """The real `lerobot-eval` CLI on the real simulator, in the env the domain-adaptation recipe evaluates with
-    (episodes cut to 50 steps: LeRobot's own env, at 480 px and 500 steps, is covered by test_cli_end_to_end)."""
+    """The real `lerobot-eval` CLI on the real simulator, in the env the domain-adaptation recipe evaluates
+    with (episodes cut to 50 steps: LeRobot's own env, at 480 px and 500 steps, is covered by
+    test_cli_end_to_end).
+    """
     run_cli(
-        "lerobot-eval", f"--policy.path={trained_checkpoints['detach']}", "--env.type=mw_multitask",
-        f"--env.task={METAWORLD_TASK}", "--env.observation_size=32", "--env.episode_length=50",
-        "--eval.n_episodes=2", "--eval.batch_size=2", "--policy.device=cpu", f"--output_dir={tmp_path / 'eval'}",
+        "lerobot-eval",
+        f"--policy.path={trained_checkpoints['detach']}",
+        "--env.type=mw_multitask",
+        f"--env.task={METAWORLD_TASK}",
+        "--env.observation_size=32",
+        "--env.episode_length=50",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=2",
+        "--policy.device=cpu",
+        f"--output_dir={tmp_path / 'eval'}",
     )
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 2

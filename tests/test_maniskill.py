@@ -1,7 +1,10 @@
-"""ManiSkill 3 (SIMPLER-style): `--env.type=maniskill3` with the Bridge/fractal layouts, the recorder of ManiSkill's
-motion-planning solutions, and detach trained on its demos by `lerobot-train` and evaluated by `lerobot-eval`.
+"""ManiSkill 3 (SIMPLER-style): `--env.type=maniskill3` with the Bridge/fractal layouts, the recorder of
+ManiSkill's motion-planning solutions, and detach trained on its demos by `lerobot-train` and evaluated by
+`lerobot-eval`.
 
-The whole module is the `maniskill` group: it runs where the set-up found a working Vulkan renderer (conftest.py)."""
+The whole module is the `maniskill` group: it runs where the set-up found a working Vulkan renderer
+(conftest.py).
+"""
 
 import json
 import subprocess
@@ -20,15 +23,24 @@ TASKS = ("PickCube-v1", "PushCube-v1", "StackCube-v1")
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     out = tmp_path_factory.mktemp("maniskill")
-    printed = run(BIN / "lerobot-hyper-maniskill-record", f"--env.task={','.join(TASKS)}", "--episodes_per_task=1",
-                  f"--dataset.root={out / 'data'}", "--dataset.repo_id=local/ms_test", "--seed=0")
+    printed = run(
+        BIN / "lerobot-hyper-maniskill-record",
+        f"--env.task={','.join(TASKS)}",
+        "--episodes_per_task=1",
+        f"--dataset.root={out / 'data'}",
+        "--dataset.repo_id=local/ms_test",
+        "--seed=0",
+    )
     return out / "data", printed
 
 
-@pytest.mark.parametrize("obs_format, key, shape, state_names", [
-    ("bridge", "image_0", (256, 256, 3), ["x", "y", "z", "roll", "pitch", "yaw", "pad", "gripper"]),
-    ("fractal", "image", (256, 320, 3), ["x", "y", "z", "rx", "ry", "rz", "rw", "gripper"]),
-])
+@pytest.mark.parametrize(
+    "obs_format, key, shape, state_names",
+    [
+        ("bridge", "image_0", (256, 256, 3), ["x", "y", "z", "roll", "pitch", "yaw", "pad", "gripper"]),
+        ("fractal", "image", (256, 320, 3), ["x", "y", "z", "rx", "ry", "rz", "rw", "gripper"]),
+    ],
+)
 def test_env_observations_have_the_simpler_dataset_layout(obs_format, key, shape, state_names):
     from lerobot_hyper_envs.maniskill import ManiSkillEnvConfig
     from lerobot_hyper_envs.maniskill.formats import get_format
@@ -38,7 +50,9 @@ def test_env_observations_have_the_simpler_dataset_layout(obs_format, key, shape
     vec = cfg.build_vector_envs(n_envs=1)["PickCube-v1"][0]
     try:
         observation, _ = vec.reset(seed=0)
-        assert observation["pixels"][key].shape == (1, *shape) and observation["pixels"][key].dtype == np.uint8
+        assert (
+            observation["pixels"][key].shape == (1, *shape) and observation["pixels"][key].dtype == np.uint8
+        )
         state = observation["agent_pos"]
         assert state.shape == (1, 8)
         assert 0.0 <= state[0, 7] <= 1.0  # gripper opening
@@ -68,21 +82,30 @@ print(pose.tolist(), status)
 
 
 def test_motion_planner_builds_and_solves_ik_under_numpy_2():
-    """mplib 0.1.1 segfaulted building its Planner under NumPy 2 (mplib_numpy2.py). A subprocess, so that a crash
-    fails this test instead of killing pytest."""
-    result = subprocess.run([sys.executable, "-c", PLANNER_ROUND_TRIP], capture_output=True, text=True, timeout=600)
+    """mplib 0.1.1 segfaulted building its Planner under NumPy 2 (mplib_numpy2.py). A subprocess, so that a
+    crash fails this test instead of killing pytest."""
+    result = subprocess.run(
+        [sys.executable, "-c", PLANNER_ROUND_TRIP], capture_output=True, text=True, timeout=600
+    )
     assert result.returncode == 0, f"rc={result.returncode}\n{result.stdout[-2000:]}\n{result.stderr[-3000:]}"
     pose, status = result.stdout.strip().splitlines()[-1].rsplit("] ", 1)
     position = np.array(json.loads(pose + "]"))[:3]
-    assert np.allclose(position, [0.615, 0.0, 0.170], atol=5e-3)  # the Panda's TCP at its rest pose, hand down
+    assert np.allclose(
+        position, [0.615, 0.0, 0.170], atol=5e-3
+    )  # the Panda's TCP at its rest pose, hand down
     assert status == "Success"
 
 
 def test_numpy_2_fix_refuses_to_run_after_mplib_was_imported():
-    code = ("import mplib\nfrom lerobot_hyper_envs.maniskill.mplib_numpy2 import restore_removed_copy_into_slot\n"
-            "restore_removed_copy_into_slot()")
+    code = (
+        "import mplib\nfrom lerobot_hyper_envs.maniskill.mplib_numpy2 import restore_removed_copy_into_slot\n"
+        "restore_removed_copy_into_slot()"
+    )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert result.returncode == 1 and "mplib was imported before restore_removed_copy_into_slot()" in result.stderr
+    assert (
+        result.returncode == 1
+        and "mplib was imported before restore_removed_copy_into_slot()" in result.stderr
+    )
 
 
 def test_unknown_task_and_format_are_refused_with_the_valid_values():
@@ -99,8 +122,9 @@ def test_recorder_writes_bridge_layout_demos_of_the_motion_planner(recorded):
 
     root, printed = recorded
     info = json.loads((root / "meta" / "info.json").read_text())
-    features = {k: v["shape"] for k, v in info["features"].items()
-                if k.startswith("observation") or k == "action"}
+    features = {
+        k: v["shape"] for k, v in info["features"].items() if k.startswith("observation") or k == "action"
+    }
     assert features == {"observation.images.image_0": [256, 256, 3], "observation.state": [8], "action": [7]}
     dataset = LeRobotDataset("local/ms_test", root=root)
     tasks = {dataset[int(i)]["task"] for i in dataset.meta.episodes["dataset_from_index"]}
@@ -114,13 +138,31 @@ def test_recorder_writes_bridge_layout_demos_of_the_motion_planner(recorded):
 def test_detach_trains_on_recorded_demos_and_runs_in_lerobot_eval(recorded, tmp_path):
     root, _ = recorded
     policy = [f"--policy.{k}={v}" for k, v in SMALL_DETACH_OVERRIDES.items()] + ["--policy.push_to_hub=false"]
-    run(BIN / "lerobot-train", "--policy.type=detach", *policy, "--dataset.repo_id=local/ms_test",
-        f"--dataset.root={root}", "--batch_size=4", "--steps=2", "--save_freq=2", "--num_workers=0",
-        "--wandb.enable=false", f"--output_dir={tmp_path / 'train'}")
+    run(
+        BIN / "lerobot-train",
+        "--policy.type=detach",
+        *policy,
+        "--dataset.repo_id=local/ms_test",
+        f"--dataset.root={root}",
+        "--batch_size=4",
+        "--steps=2",
+        "--save_freq=2",
+        "--num_workers=0",
+        "--wandb.enable=false",
+        f"--output_dir={tmp_path / 'train'}",
+    )
     checkpoint = tmp_path / "train" / "checkpoints" / "last" / "pretrained_model"
-    run(BIN / "lerobot-eval", f"--policy.path={checkpoint}", "--env.type=maniskill3",
-        "--env.task=PickCube-v1,PushCube-v1", "--env.episode_length=5", "--eval.n_episodes=1", "--eval.batch_size=1",
-        "--policy.device=cpu", f"--output_dir={tmp_path / 'eval'}")
+    run(
+        BIN / "lerobot-eval",
+        f"--policy.path={checkpoint}",
+        "--env.type=maniskill3",
+        "--env.task=PickCube-v1,PushCube-v1",
+        "--env.episode_length=5",
+        "--eval.n_episodes=1",
+        "--eval.batch_size=1",
+        "--policy.device=cpu",
+        f"--output_dir={tmp_path / 'eval'}",
+    )
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
     assert [row["task_group"] for row in info["per_task"]] == ["PickCube-v1", "PushCube-v1"]
     assert info["overall"]["n_episodes"] == 2

@@ -1,8 +1,9 @@
-"""`--env.type=mw_multitask` against LeRobot's own Meta-World env, in the real simulator and through the real CLIs.
+"""`--env.type=mw_multitask` against LeRobot's own Meta-World env, in the real simulator and through the real
+CLIs.
 
-With the same start state and the same expert actions, both envs reach success at the same step and report it the
-same way (`info["final_info"]["is_success"]` of the vector env, what LeRobot's rollout reads): reach-v3 after 37
-steps and button-press-topdown-v3 after 62 for seed 7.
+With the same start state and the same expert actions, both envs reach success at the same step and report it
+the same way (`info["final_info"]["is_success"]` of the vector env, what LeRobot's rollout reads): reach-v3
+after 37 steps and button-press-topdown-v3 after 62 for seed 7.
 """
 
 import json
@@ -36,7 +37,8 @@ IMAGE_SIZE = 32
 
 
 def make_env(cfg, n_envs: int) -> dict:
-    """LeRobot's make_env, looked up when called: importing the plugin reroutes it on LeRobot 0.4 (as in the CLIs)."""
+    """LeRobot's make_env, looked up when called: importing the plugin reroutes it on LeRobot 0.4 (as in the
+    CLIs)."""
     return factory.make_env(cfg, n_envs=n_envs)
 
 
@@ -61,7 +63,8 @@ def test_expert_succeeds_at_the_same_step_as_in_lerobots_env(task):
     ours = only_vector_env(make_env(MetaworldMultitaskEnvConfig(task=task, obs_type="agent_pos"), n_envs=1))
     theirs = only_vector_env(make_env(LeRobotMetaworldConfig(task=task), n_envs=1))
     ours_obs, _ = ours.reset(seed=[SEED])
-    # LeRobot 0.4.4 draws positions from NumPy's global RNG: give its env the start state ours drew from the seed.
+    # LeRobot 0.4.4 draws positions from NumPy's global RNG: give its env the start state ours drew from the
+    # seed.
     theirs.envs[0]._env._last_rand_vec = ours.envs[0]._env._last_rand_vec.copy()
     theirs.envs[0]._env._freeze_rand_vec = True
     theirs_obs, _ = theirs.reset(seed=[SEED])
@@ -85,7 +88,9 @@ def test_expert_succeeds_at_the_same_step_as_in_lerobots_env(task):
 
 
 def test_episode_replays_its_end_until_the_next_rollout():
-    vec_env = only_vector_env(make_env(MetaworldMultitaskEnvConfig(task="reach-v3", obs_type="agent_pos"), n_envs=2))
+    vec_env = only_vector_env(
+        make_env(MetaworldMultitaskEnvConfig(task="reach-v3", obs_type="agent_pos"), n_envs=2)
+    )
     vec_env.reset(seed=[SEED, SEED + 1])
     ended = None
     for _ in range(500):
@@ -93,7 +98,8 @@ def test_episode_replays_its_end_until_the_next_rollout():
         if terminated[0]:
             ended = observation["agent_pos"][0].copy()
             break
-    # LeRobot keeps stepping finished sub-envs until all are done; they stand still and report their end again.
+    # LeRobot keeps stepping finished sub-envs until all are done; they stand still and report their end
+    # again.
     for _ in range(3):
         observation, reward, *_ = vec_env.step(np.ones((2, 4), np.float32))
         np.testing.assert_array_equal(observation["agent_pos"][0], ended)
@@ -110,18 +116,25 @@ def test_observations_match_the_recorders_dataset_features():
     assert raw["pixels"].shape == (2, IMAGE_SIZE, IMAGE_SIZE, 3) and raw["pixels"].dtype == np.uint8
     observation = preprocess_observation(raw)
     recorded = dataset_features(
-        MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3"), image_size=IMAGE_SIZE, full_state=True)
+        MetaworldRecordConfig(
+            env=MetaworldTasksConfig(task="reach-v3"), image_size=IMAGE_SIZE, full_state=True
+        )
     )
     assert set(observation) == {OBS_IMAGE, OBS_STATE, OBS_ENV_STATE} == set(recorded) - {ACTION}
     for key, value in observation.items():
         assert value.dtype == torch.float32
         shape = recorded[key]["shape"]
-        assert tuple(value.shape[1:]) == ((shape[2], shape[0], shape[1]) if key == OBS_IMAGE else tuple(shape))
+        assert tuple(value.shape[1:]) == (
+            (shape[2], shape[0], shape[1]) if key == OBS_IMAGE else tuple(shape)
+        )
     assert 0.0 <= observation[OBS_IMAGE].min() and observation[OBS_IMAGE].max() <= 1.0
     torch.testing.assert_close(observation[OBS_STATE], observation[OBS_ENV_STATE][:, :4])
     features = env_to_policy_features(cfg)
     assert {key: tuple(f.shape) for key, f in features.items()} == {
-        ACTION: (4,), OBS_IMAGE: (3, IMAGE_SIZE, IMAGE_SIZE), OBS_STATE: (4,), OBS_ENV_STATE: (39,),
+        ACTION: (4,),
+        OBS_IMAGE: (3, IMAGE_SIZE, IMAGE_SIZE),
+        OBS_STATE: (4,),
+        OBS_ENV_STATE: (39,),
     }
     vec_env.close()
 
@@ -151,7 +164,10 @@ def test_groups_task_ids_and_task_strings():
             observation, _ = vec_env.reset(seed=[SEED, SEED + 1])
             task = vec_env.call("task")[0]
             # What LeRobot's rollout hands the policy as `task`: LeRobot's own instruction for the task.
-            assert add_envs_task(vec_env, preprocess_observation(observation))["task"] == [TASK_DESCRIPTIONS[task]] * 2
+            assert (
+                add_envs_task(vec_env, preprocess_observation(observation))["task"]
+                == [TASK_DESCRIPTIONS[task]] * 2
+            )
             vec_env.close()
 
 
@@ -160,7 +176,9 @@ def test_worker_processes_run_the_same_episodes_as_one_process():
     in_process, in_workers = make_vector_env(**kwargs), make_vector_env(**kwargs, use_async=True)
     observations = [vec_env.reset(seed=[SEED, SEED + 1])[0] for vec_env in (in_process, in_workers)]
     for _ in range(5):  # positions come from the seeds, so the workers start where this process does
-        np.testing.assert_array_equal(observations[0]["environment_state"], observations[1]["environment_state"])
+        np.testing.assert_array_equal(
+            observations[0]["environment_state"], observations[1]["environment_state"]
+        )
         action = expert_action(in_process)
         observations = [vec_env.step(action)[0] for vec_env in (in_process, in_workers)]
     assert in_workers.call("task_description") == (TASK_DESCRIPTIONS["reach-v3"],) * 2
@@ -196,14 +214,15 @@ def test_one_task_builds_through_the_gym_registry():
 
 
 def test_episodes_can_run_on_past_success():
-    """success_ends_episode=False: the episode goes on after the expert's success, which info reports at each step
-    and final_info at the step limit."""
+    """success_ends_episode=False: the episode goes on after the expert's success, which info reports at each
+    step and final_info at the step limit."""
     env = MetaworldTaskEnv("reach-v3", obs_type="agent_pos", episode_length=60, success_ends_episode=False)
     env.reset(seed=SEED)
     successes = []
     for _ in range(60):
         _, _, terminated, truncated, info = env.step(
-            np.clip(env.expert_policy.get_action(env.raw_observation), -1, 1).astype(np.float32))
+            np.clip(env.expert_policy.get_action(env.raw_observation), -1, 1).astype(np.float32)
+        )
         successes.append(info["is_success"])
         assert not terminated
     assert truncated and info["final_info"]["is_success"] and successes.index(True) == 36  # step 37, as above
@@ -211,7 +230,9 @@ def test_episodes_can_run_on_past_success():
 
 
 def test_unknown_task_names_the_valid_ones():
-    with pytest.raises(ValueError, match=r"unknown: \['pick-up-the-moon'\].*Valid splits: MT10, MT50.*reach-v3"):
+    with pytest.raises(
+        ValueError, match=r"unknown: \['pick-up-the-moon'\].*Valid splits: MT10, MT50.*reach-v3"
+    ):
         MetaworldMultitaskEnvConfig(task="reach-v3,pick-up-the-moon")
     with pytest.raises(ValueError, match="obs_type"):
         MetaworldMultitaskEnvConfig(task="reach-v3", obs_type="depth")
@@ -225,8 +246,11 @@ def run(*args) -> str:
 
 
 ENV_FLAGS = [
-    "--env.type=mw_multitask", f"--env.observation_size={IMAGE_SIZE}", "--env.episode_length=8",
-    "--eval.n_episodes=2", "--eval.batch_size=2",
+    "--env.type=mw_multitask",
+    f"--env.observation_size={IMAGE_SIZE}",
+    "--env.episode_length=8",
+    "--eval.n_episodes=2",
+    "--eval.batch_size=2",
 ]
 
 
@@ -236,11 +260,21 @@ def checkpoint(tmp_path_factory):
     out = tmp_path_factory.mktemp("mw_multitask")
     make_tiny_dataset(out / "data", image_size=IMAGE_SIZE)
     log = run(
-        BIN / "lerobot-train", "--policy.type=detach",
-        *[f"--policy.{k}={v}" for k, v in SMALL_DETACH_OVERRIDES.items()], "--policy.push_to_hub=false",
-        "--dataset.repo_id=local/tiny", f"--dataset.root={out / 'data'}",
-        "--batch_size=4", "--steps=2", "--save_freq=2", "--eval_freq=2", "--num_workers=0", "--wandb.enable=false",
-        *ENV_FLAGS, "--env.task=reach-v3", f"--output_dir={out / 'train'}",
+        BIN / "lerobot-train",
+        "--policy.type=detach",
+        *[f"--policy.{k}={v}" for k, v in SMALL_DETACH_OVERRIDES.items()],
+        "--policy.push_to_hub=false",
+        "--dataset.repo_id=local/tiny",
+        f"--dataset.root={out / 'data'}",
+        "--batch_size=4",
+        "--steps=2",
+        "--save_freq=2",
+        "--eval_freq=2",
+        "--num_workers=0",
+        "--wandb.enable=false",
+        *ENV_FLAGS,
+        "--env.task=reach-v3",
+        f"--output_dir={out / 'train'}",
     )
     assert "Eval policy at step 2" in log and "'task_group': 'reach-v3'" in log
     return out / "train" / "checkpoints" / "last" / "pretrained_model"
@@ -248,12 +282,17 @@ def checkpoint(tmp_path_factory):
 
 @pytest.mark.slow
 def test_lerobot_eval_reports_every_task_and_the_plot_shows_them(checkpoint, tmp_path):
-    run(BIN / "lerobot-eval", f"--policy.path={checkpoint}", *ENV_FLAGS, f"--env.task={','.join(TASKS)}",
-        f"--output_dir={tmp_path}")
+    run(
+        BIN / "lerobot-eval",
+        f"--policy.path={checkpoint}",
+        *ENV_FLAGS,
+        f"--env.task={','.join(TASKS)}",
+        f"--output_dir={tmp_path}",
+    )
     eval_info = json.loads((tmp_path / "eval_info.json").read_text())
-    assert [(t["task_group"], t["task_id"], len(t["metrics"]["successes"])) for t in eval_info["per_task"]] == [
-        (task, 0, 2) for task in TASKS
-    ]
+    assert [
+        (t["task_group"], t["task_id"], len(t["metrics"]["successes"])) for t in eval_info["per_task"]
+    ] == [(task, 0, 2) for task in TASKS]
     assert list(eval_info["per_group"]) == list(TASKS)
     assert eval_info["overall"]["n_episodes"] == 4
 
@@ -269,8 +308,14 @@ def test_worker_processes_give_lerobot_eval_the_same_episodes(checkpoint, tmp_pa
     # rewards and successes, and the videos lerobot-eval renders through call("render") must not change.
     infos = {}
     for mode in ("false", "true"):
-        run(BIN / "lerobot-eval", f"--policy.path={checkpoint}", *ENV_FLAGS, "--env.task=reach-v3",
-            f"--eval.use_async_envs={mode}", f"--output_dir={tmp_path / mode}")
+        run(
+            BIN / "lerobot-eval",
+            f"--policy.path={checkpoint}",
+            *ENV_FLAGS,
+            "--env.task=reach-v3",
+            f"--eval.use_async_envs={mode}",
+            f"--output_dir={tmp_path / mode}",
+        )
         infos[mode] = json.loads((tmp_path / mode / "eval_info.json").read_text())
         assert len(list((tmp_path / mode).rglob("*.mp4"))) == 2
     (sync_task,), (async_task,) = infos["false"]["per_task"], infos["true"]["per_task"]
@@ -291,10 +336,14 @@ def test_a_state_only_env_never_renders_even_for_eval_videos(monkeypatch):
     frames = vec_env.call("render")  # what LeRobot's rollout records videos from
     assert all(frame.shape == (16, 16, 3) and not frame.any() for frame in frames)
     vec_env.close()
-    with_videos = only_vector_env(make_env(
-        MetaworldMultitaskEnvConfig(task="reach-v3", obs_type="agent_pos", render_videos=True, observation_size=32),
-        n_envs=1,
-    ))
+    with_videos = only_vector_env(
+        make_env(
+            MetaworldMultitaskEnvConfig(
+                task="reach-v3", obs_type="agent_pos", render_videos=True, observation_size=32
+            ),
+            n_envs=1,
+        )
+    )
     monkeypatch.undo()
     with_videos.reset(seed=[SEED])
     assert with_videos.call("render")[0].shape == (32, 32, 3) and with_videos.call("render")[0].any()

@@ -93,8 +93,22 @@ def test_the_wheel_ships_the_paraphrases(tmp_path):
         shutil.copy(ROOT / name, source / name)
     for folder in ("lerobot_hyper", "policies", "envs"):
         shutil.copytree(ROOT / folder, source / folder, ignore=shutil.ignore_patterns("__pycache__"))
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",
-                    str(tmp_path), str(source)], check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path),
+            str(source),
+        ],
+        check=True,
+        capture_output=True,
+    )
     (wheel,) = tmp_path.glob("lerobot_policy_hyper-*.whl")
     with zipfile.ZipFile(wheel) as archive:
         assert json.loads(archive.read("lerobot_hyper_envs/metaworld/paraphrases.json"))["tasks"] == shipped()
@@ -106,25 +120,42 @@ def write_set(path: Path, tasks: dict) -> Path:
 
 
 TINY_SET = {
-    "reach": {"instruction": TINY_TASKS[0], "train": ["touch the red goal", "move to the red target"],
-              "unseen": ["go to the crimson goal"]},
-    "push": {"instruction": TINY_TASKS[1],
-             "train": ["shove the puck to the goal", "slide the puck to the target",
-                       "move the puck onto the goal"],
-             "unseen": ["nudge the puck to the goal"]},
+    "reach": {
+        "instruction": TINY_TASKS[0],
+        "train": ["touch the red goal", "move to the red target"],
+        "unseen": ["go to the crimson goal"],
+    },
+    "push": {
+        "instruction": TINY_TASKS[1],
+        "train": [
+            "shove the puck to the goal",
+            "slide the puck to the target",
+            "move the puck onto the goal",
+        ],
+        "unseen": ["nudge the puck to the goal"],
+    },
 }
 
 
-@pytest.mark.parametrize("tasks, message", [
-    ({**TINY_SET, "push": {**TINY_SET["push"], "train": ["Touch the red goal."]}},
-     r"push's train paraphrase 'Touch the red goal\.' repeats reach \(train\)'s"),
-    ({**TINY_SET, "push": {**TINY_SET["push"], "unseen": ["Shove the puck to the goal!"]}},
-     r"push's unseen paraphrase .* repeats push \(train\)'s"),
-    ({**TINY_SET, "push": {**TINY_SET["push"], "train": ["Reach the red goal"]}},
-     r"push \(train\) has a paraphrase equal to the instruction of reach"),
-    ({"reach": {"instruction": "x", "train": "not a list", "unseen": []}}, r"task 'reach' must be"),
-    ({"reach": {"instruction": "x", "train": [""], "unseen": []}}, r"task 'reach' holds an empty"),
-])
+@pytest.mark.parametrize(
+    "tasks, message",
+    [
+        (
+            {**TINY_SET, "push": {**TINY_SET["push"], "train": ["Touch the red goal."]}},
+            r"push's train paraphrase 'Touch the red goal\.' repeats reach \(train\)'s",
+        ),
+        (
+            {**TINY_SET, "push": {**TINY_SET["push"], "unseen": ["Shove the puck to the goal!"]}},
+            r"push's unseen paraphrase .* repeats push \(train\)'s",
+        ),
+        (
+            {**TINY_SET, "push": {**TINY_SET["push"], "train": ["Reach the red goal"]}},
+            r"push \(train\) has a paraphrase equal to the instruction of reach",
+        ),
+        ({"reach": {"instruction": "x", "train": "not a list", "unseen": []}}, r"task 'reach' must be"),
+        ({"reach": {"instruction": "x", "train": [""], "unseen": []}}, r"task 'reach' holds an empty"),
+    ],
+)
 def test_a_set_that_repeats_or_is_malformed_is_rejected(tmp_path, tasks, message):
     with pytest.raises(ValueError, match=message):
         load_paraphrase_set(str(write_set(tmp_path / "set.json", tasks)), FIELD)
@@ -177,16 +208,24 @@ def test_an_instruction_outside_the_set_names_itself_and_the_option(tiny_set):
 
 
 def state_policy(**overrides) -> DetachPolicy:
-    config = {**SMALL_DETACH_OVERRIDES, "chunk_size": 1, "n_action_steps": 1,
-              "input_features": dict(STATE_FEATURES), "output_features": dict(ACTION_FEATURES), **overrides}
+    config = {
+        **SMALL_DETACH_OVERRIDES,
+        "chunk_size": 1,
+        "n_action_steps": 1,
+        "input_features": dict(STATE_FEATURES),
+        "output_features": dict(ACTION_FEATURES),
+        **overrides,
+    }
     return DetachPolicy(DetachConfig(**config))
 
 
 def state_batch(batch_size=32, seed=0) -> dict:
     g = torch.Generator().manual_seed(seed)
-    return {"observation.state": torch.randn(batch_size, 4, generator=g),
-            "action": torch.randn(batch_size, 4, generator=g),
-            "task": [TINY_TASKS[i % 2] for i in range(batch_size)]}
+    return {
+        "observation.state": torch.randn(batch_size, 4, generator=g),
+        "action": torch.randn(batch_size, 4, generator=g),
+        "task": [TINY_TASKS[i % 2] for i in range(batch_size)],
+    }
 
 
 @pytest.mark.parametrize("hypernetwork", ["detach", "monolithic"])
@@ -223,10 +262,14 @@ def test_a_dataset_instruction_outside_the_set_fails_before_training(tmp_path):
 
     make_tiny_dataset(tmp_path / "data", with_image=False)
     meta = LeRobotDatasetMetadata("local/tiny", root=tmp_path / "data")
-    config = DetachConfig(**{**SMALL_DETACH_OVERRIDES, "chunk_size": 1, "n_action_steps": 1},
-                          train_paraphrases="metaworld")
-    with pytest.raises(ValueError, match=rf"{FIELD}: the instruction '{TINY_TASKS[0]}' is not in the "
-                                         r"paraphrase set 'metaworld'"):
+    config = DetachConfig(
+        **{**SMALL_DETACH_OVERRIDES, "chunk_size": 1, "n_action_steps": 1}, train_paraphrases="metaworld"
+    )
+    with pytest.raises(
+        ValueError,
+        match=rf"{FIELD}: the instruction '{TINY_TASKS[0]}' is not in the "
+        r"paraphrase set 'metaworld'",
+    ):
         make_policy(config, ds_meta=meta)
 
 
@@ -279,8 +322,11 @@ def test_env_config_passes_the_instruction_type_to_every_sub_env():
     vector_env.reset(seed=[1000, 1001, 1002])
     assert list(vector_env.call("task_description")) == shipped()["reach-v3"]["unseen"][:3]
     vector_env.close()
-    with pytest.raises(ValueError, match=r"--env.instruction_type='paraphrase': expected one of original, "
-                                         "unseen_paraphrase"):
+    with pytest.raises(
+        ValueError,
+        match=r"--env.instruction_type='paraphrase': expected one of original, "
+        "unseen_paraphrase",
+    ):
         MetaworldMultitaskEnvConfig(task="reach-v3", instruction_type="paraphrase")
 
 
@@ -317,18 +363,36 @@ def trained(tmp_path_factory) -> dict[str, Path]:
     """State-only demos of two tasks; a tiny detach and a tiny monolithic baseline trained on them with
     per-sample paraphrases by lerobot-train."""
     out = tmp_path_factory.mktemp("paraphrases")
-    run(BIN / "lerobot-hyper-record", f"--env.task={','.join(E2E_TASKS)}", "--episodes_per_task=1",
-        "--obs_type=agent_pos", "--full_state=true", f"--dataset.root={out / 'data'}",
-        "--dataset.repo_id=local/paraphrases", "--seed=0")
+    run(
+        BIN / "lerobot-hyper-record",
+        f"--env.task={','.join(E2E_TASKS)}",
+        "--episodes_per_task=1",
+        "--obs_type=agent_pos",
+        "--full_state=true",
+        f"--dataset.root={out / 'data'}",
+        "--dataset.repo_id=local/paraphrases",
+        "--seed=0",
+    )
     sizes = {**SMALL_DETACH_OVERRIDES, "chunk_size": 1, "n_action_steps": 1}
     flags = [f"--policy.{k}={v}" for k, v in sizes.items()]
     checkpoints = {}
     for hypernetwork in ("detach", "monolithic"):
-        run(BIN / "lerobot-train", "--policy.type=detach", *flags, f"--policy.hypernetwork={hypernetwork}",
-            "--policy.train_paraphrases=metaworld", "--policy.push_to_hub=false",
-            "--dataset.repo_id=local/paraphrases", f"--dataset.root={out / 'data'}", "--batch_size=16",
-            "--steps=3", "--save_freq=3", "--num_workers=0", "--wandb.enable=false",
-            f"--output_dir={out / hypernetwork}")
+        run(
+            BIN / "lerobot-train",
+            "--policy.type=detach",
+            *flags,
+            f"--policy.hypernetwork={hypernetwork}",
+            "--policy.train_paraphrases=metaworld",
+            "--policy.push_to_hub=false",
+            "--dataset.repo_id=local/paraphrases",
+            f"--dataset.root={out / 'data'}",
+            "--batch_size=16",
+            "--steps=3",
+            "--save_freq=3",
+            "--num_workers=0",
+            "--wandb.enable=false",
+            f"--output_dir={out / hypernetwork}",
+        )
         checkpoints[hypernetwork] = out / hypernetwork / "checkpoints" / "last" / "pretrained_model"
         config = json.loads((checkpoints[hypernetwork] / "config.json").read_text())
         assert config["train_paraphrases"] == "metaworld"
@@ -339,11 +403,23 @@ def trained(tmp_path_factory) -> dict[str, Path]:
 def test_lerobot_eval_gives_the_policy_the_unseen_paraphrases(trained, tmp_path):
     script = tmp_path / "recording_eval.py"
     script.write_text(RECORDING_EVAL)
-    run(sys.executable, script, tmp_path / "received.json", f"--policy.path={trained['detach']}",
-        "--env.type=mw_multitask", f"--env.task={','.join(E2E_TASKS)}", "--env.obs_type=agent_pos",
-        "--env.full_state=true", "--env.instruction_type=unseen_paraphrase", "--env.episode_length=2",
-        "--eval.n_episodes=5", "--eval.batch_size=5", "--seed=1000", "--policy.device=cpu",
-        f"--output_dir={tmp_path / 'eval'}")
+    run(
+        sys.executable,
+        script,
+        tmp_path / "received.json",
+        f"--policy.path={trained['detach']}",
+        "--env.type=mw_multitask",
+        f"--env.task={','.join(E2E_TASKS)}",
+        "--env.obs_type=agent_pos",
+        "--env.full_state=true",
+        "--env.instruction_type=unseen_paraphrase",
+        "--env.episode_length=2",
+        "--eval.n_episodes=5",
+        "--eval.batch_size=5",
+        "--seed=1000",
+        "--policy.device=cpu",
+        f"--output_dir={tmp_path / 'eval'}",
+    )
     received = json.loads((tmp_path / "received.json").read_text())
     assert len(received) == 2 * len(E2E_TASKS), "2 steps of one batch of 5 episodes per task"
     for task, steps in zip(E2E_TASKS, (received[:2], received[2:]), strict=True):
@@ -379,9 +455,18 @@ def test_manifold_metrics_tell_clustered_from_instruction_blind_weights():
 @pytest.mark.slow
 def test_manifold_recipe_plots_and_scores_each_checkpoint(trained, tmp_path):
     output = tmp_path / "results" / "manifold.png"
-    printed = run(sys.executable, RECIPE, "--checkpoints",
-                  trained["detach"], trained["monolithic"], "--labels", "detach", "monolithic",
-                  f"--tasks={','.join(E2E_TASKS)}", f"--output={output}")
+    printed = run(
+        sys.executable,
+        RECIPE,
+        "--checkpoints",
+        trained["detach"],
+        trained["monolithic"],
+        "--labels",
+        "detach",
+        "monolithic",
+        f"--tasks={','.join(E2E_TASKS)}",
+        f"--output={output}",
+    )
     assert output.stat().st_size > 10_000
     summary = json.loads(output.with_suffix(".json").read_text())
     counts = {task: 1 + len(shipped()[task]["train"]) + len(shipped()[task]["unseen"]) for task in E2E_TASKS}

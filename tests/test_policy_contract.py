@@ -51,9 +51,18 @@ def build_zoo(dataset_root: Path, root: Path) -> Path:
     from lerobot_hyper_envs.zoo.build import main as zoo_main
 
     argv = [
-        "lerobot-hyper-zoo", "--source=bc", f"--dataset.repo_id={REPO_ID}", f"--dataset.root={dataset_root}",
-        f"--output_dir={root}", "--steps=40", "--save_from_step=20", "--save_every=20", "--seeds_per_task=1",
-        "--hidden_dim=16", "--image_size=4", "--optimizer.lr=3e-3",
+        "lerobot-hyper-zoo",
+        "--source=bc",
+        f"--dataset.repo_id={REPO_ID}",
+        f"--dataset.root={dataset_root}",
+        f"--output_dir={root}",
+        "--steps=40",
+        "--save_from_step=20",
+        "--save_every=20",
+        "--seeds_per_task=1",
+        "--hidden_dim=16",
+        "--image_size=4",
+        "--optimizer.lr=3e-3",
     ]
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(sys, "argv", argv)
@@ -62,15 +71,23 @@ def build_zoo(dataset_root: Path, root: Path) -> Path:
 
 
 def make_config(case: str, inputs: Path, dataset_root: Path) -> tuple[PreTrainedConfig, dict]:
-    """The case's tiny config and its required fields; writes what it is built from (base, zoo) under `inputs`."""
+    """The case's tiny config and its required fields; writes what it is built from (base, zoo) under
+    `inputs`."""
     if case in ("detach", "detach_monolithic"):
         hypernetwork = {"hypernetwork": "monolithic"} if case == "detach_monolithic" else {}
         return DetachConfig(**SMALL_DETACH_OVERRIDES, **hypernetwork, push_to_hub=False), {}
     if case == "gen_hyprl":
         required = {"zoo_path": str(build_zoo(dataset_root, inputs / "zoo"))}
         # The hyplatent stage acts without HypFormer; pairing=task: this zoo has no rollouts of its own.
-        config = GenHypRLConfig(**required, **SMALL_GEN_HYPRL_OVERRIDES, stage="hyplatent", use_hypformer=False,
-                                pairing="task", device="cpu", push_to_hub=False)
+        config = GenHypRLConfig(
+            **required,
+            **SMALL_GEN_HYPRL_OVERRIDES,
+            stage="hyplatent",
+            use_hypformer=False,
+            pairing="task",
+            device="cpu",
+            push_to_hub=False,
+        )
         return config, required
     adapter, base = case.rsplit("_", 1)
     base_config = {"act": tiny_act_config, "detach": tiny_detach_config}[base]()
@@ -97,8 +114,9 @@ def case(request, tiny_dataset_root, tmp_path_factory) -> Case:
     torch.manual_seed(0)
     policy = make_policy(config, ds_meta=dataset.meta)
     preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=dataset.meta.stats)
-    frames = LeRobotDataset(REPO_ID, root=tiny_dataset_root,
-                            delta_timestamps=resolve_delta_timestamps(config, dataset.meta))
+    frames = LeRobotDataset(
+        REPO_ID, root=tiny_dataset_root, delta_timestamps=resolve_delta_timestamps(config, dataset.meta)
+    )
     raw_batch = torch.utils.data.default_collate([frames[i] for i in MIXED_FRAMES])
     batch = preprocessor(copy.deepcopy(raw_batch))
     if request.param == "gen_hyprl":
@@ -109,8 +127,10 @@ def case(request, tiny_dataset_root, tmp_path_factory) -> Case:
         part.save_pretrained(saved)
     if required:  # the saved config names `inputs`, deleted; the defaults test builds from a copy
         shutil.copytree(work / "inputs", work / "copy_of_inputs")
-        required = {field: value.replace(str(work / "inputs"), str(work / "copy_of_inputs"))
-                    for field, value in required.items()}
+        required = {
+            field: value.replace(str(work / "inputs"), str(work / "copy_of_inputs"))
+            for field, value in required.items()
+        }
         shutil.rmtree(work / "inputs")
     policy.eval()
     return Case(policy, saved, raw_batch, batch, preprocessor, postprocessor, required)
@@ -174,14 +194,19 @@ def test_save_load_gives_identical_weights_and_actions(case):
 
 def test_saved_processors_give_identical_outputs(case):
     preprocessor, postprocessor = make_pre_post_processors(
-        case.policy.config, pretrained_path=str(case.saved),
+        case.policy.config,
+        pretrained_path=str(case.saved),
         preprocessor_overrides={"device_processor": {"device": "cpu"}},
     )
     expected = case.preprocessor(copy.deepcopy(case.raw_batch))
     assert_same_values(preprocessor(copy.deepcopy(case.raw_batch)), expected)
-    if case.policy.config.type != "gen_hyprl":  # gen_hyprl's normalisers are identities (zoo policies standardise)
+    if (
+        case.policy.config.type != "gen_hyprl"
+    ):  # gen_hyprl's normalisers are identities (zoo policies standardise)
         state = "observation.state"
-        assert not torch.equal(expected[state], case.raw_batch[state]), "no statistics for the round trip to lose"
+        assert not torch.equal(expected[state], case.raw_batch[state]), (
+            "no statistics for the round trip to lose"
+        )
     action = case.policy.predict_action_chunk(copy.deepcopy(case.batch))[:, 0]
     assert torch.equal(postprocessor(action.clone()), case.postprocessor(action.clone()))
 

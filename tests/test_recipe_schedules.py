@@ -1,14 +1,14 @@
 """Every training recipe's learning-rate schedule decays over that recipe's own steps.
 
-Each recipe prints the commands it would run (DRY_RUN=1); its lerobot-train arguments are parsed by LeRobot's own
-config (`TrainPipelineConfig`, the policy's optimiser and scheduler presets applied as lerobot-train applies them),
-and LeRobot's scheduler is built for the run's steps: at the middle of training the rate must be halfway down the
-cosine, not at its floor (a decay over fewer steps than the run) nor at its peak.
+Each recipe prints the commands it would run (DRY_RUN=1); its lerobot-train arguments are parsed by LeRobot's
+own config (`TrainPipelineConfig`, the policy's optimiser and scheduler presets applied as lerobot-train
+applies them), and LeRobot's scheduler is built for the run's steps: at the middle of training the rate must
+be halfway down the cosine, not at its floor (a decay over fewer steps than the run) nor at its peak.
 
-Recipes that adapt a base they train first (hyper_lora, mt_lora) are printed twice: the base the first printout
-trains is then saved untrained (its config, with the features of the dataset it would train on) where the adapters
-read it, so that the second printout has their commands as the recipe runs them, MT-LoRA's parameter-matched rank
-included.
+Recipes that adapt a base they train first (hyper_lora, mt_lora) are printed twice: the base the first
+printout trains is then saved untrained (its config, with the features of the dataset it would train on) where
+the adapters read it, so that the second printout has their commands as the recipe runs them, MT-LoRA's
+parameter-matched rank included.
 """
 
 import os
@@ -33,24 +33,34 @@ RECIPES = {
     "hyper_lora_domain_adaptation.sh": {"SEEDS": "1000"},
     "hyper_lora_simpler.sh": {"SEEDS": "1000", "DEVICE": "cpu", "TEXT_ENCODER": "minilm"},
 }
-# The features of the datasets the bases of the adapter recipes train on (the Meta-World state recording, ManiSkill's
-# Bridge layout).
+# The features of the datasets the bases of the adapter recipes train on (the Meta-World state recording,
+# ManiSkill's Bridge layout).
 BASE_FEATURES = {
-    "hyper_lora_domain_adaptation.sh": {"observation.state": PolicyFeature(FeatureType.STATE, (4,)),
-                                        "observation.environment_state": PolicyFeature(FeatureType.ENV, (39,)),
-                                        "action": PolicyFeature(FeatureType.ACTION, (4,))},
-    "hyper_lora_simpler.sh": {"observation.images.image_0": PolicyFeature(FeatureType.VISUAL, (3, 256, 256)),
-                              "observation.state": PolicyFeature(FeatureType.STATE, (8,)),
-                              "action": PolicyFeature(FeatureType.ACTION, (7,))},
+    "hyper_lora_domain_adaptation.sh": {
+        "observation.state": PolicyFeature(FeatureType.STATE, (4,)),
+        "observation.environment_state": PolicyFeature(FeatureType.ENV, (39,)),
+        "action": PolicyFeature(FeatureType.ACTION, (4,)),
+    },
+    "hyper_lora_simpler.sh": {
+        "observation.images.image_0": PolicyFeature(FeatureType.VISUAL, (3, 256, 256)),
+        "observation.state": PolicyFeature(FeatureType.STATE, (8,)),
+        "action": PolicyFeature(FeatureType.ACTION, (7,)),
+    },
 }
 BASE_PATH = "--policy.base_policy_path="
 
 
 def train_commands(recipe: str, environment: dict, tmp_path: Path) -> list[list[str]]:
-    env = {**os.environ, "DRY_RUN": "1", "OUT": str(tmp_path / "out"), "RESULTS": str(tmp_path / "results"),
-           **environment}
-    printed = subprocess.run(["bash", str(ROOT / "recipes" / recipe)], env=env, capture_output=True, text=True,
-                             check=True).stdout
+    env = {
+        **os.environ,
+        "DRY_RUN": "1",
+        "OUT": str(tmp_path / "out"),
+        "RESULTS": str(tmp_path / "results"),
+        **environment,
+    }
+    printed = subprocess.run(
+        ["bash", str(ROOT / "recipes" / recipe)], env=env, capture_output=True, text=True, check=True
+    ).stdout
     return [shlex.split(line)[1:] for line in printed.splitlines() if "lerobot-train" in line.split(" ")[0]]
 
 
@@ -76,7 +86,13 @@ def check_schedule(recipe: str, args: list[str]) -> None:
     rate = cfg.scheduler.build(optimizer, cfg.steps).lr_lambdas[0]
     middle = peak * rate(cfg.steps // 2)
     assert cfg.steps > 1000, f"{recipe}: the full-size run, not a smoke test ({cfg.steps} steps)"
-    assert abs(middle - (peak + floor) / 2) < 0.05 * (peak - floor), (recipe, cfg.policy.type, middle, peak, floor)
+    assert abs(middle - (peak + floor) / 2) < 0.05 * (peak - floor), (
+        recipe,
+        cfg.policy.type,
+        middle,
+        peak,
+        floor,
+    )
     assert peak * rate(cfg.steps) == pytest.approx(floor, rel=1e-3)
 
 

@@ -1,7 +1,8 @@
-"""The Meta-World demo recorder, run in the real MuJoCo simulator (no mocks), against LeRobot's own Meta-World env.
+"""The Meta-World demo recorder, run in the real MuJoCo simulator (no mocks), against LeRobot's own Meta-World
+env.
 
-Step counts below are those of Meta-World's scripted experts for this recorder's default seeds (seed 0): reach-v3
-succeeds after 45 steps, push-v3 after 68 and coffee-button-v3 after 29.
+Step counts below are those of Meta-World's scripted experts for this recorder's default seeds (seed 0):
+reach-v3 succeeds after 45 steps, push-v3 after 68 and coffee-button-v3 after 29.
 """
 
 import json
@@ -108,8 +109,9 @@ def test_first_frame_is_what_the_eval_env_resets_to(two_task_dataset):
 
 @pytest.mark.slow
 def test_saved_frames_are_close_to_lerobots_resized_frames(two_task_dataset):
-    """The frames LeRobot's own Meta-World env renders (480x480, 4x multisampling, 4096 shadow map), resized as the
-    policies resize them, within the tolerance the eval env is held to (tests/test_metaworld_env.py)."""
+    """The frames LeRobot's own Meta-World env renders (480x480, 4x multisampling, 4096 shadow map), resized
+    as the policies resize them, within the tolerance the eval env is held to (tests/test_metaworld_env.py).
+    """
     dataset = two_task_dataset
     episode_of_frame = column(dataset, "episode_index").tolist()
     for episode_index, task in enumerate(TWO_TASKS):
@@ -135,9 +137,15 @@ def test_state_only_recording_has_no_camera_and_never_renders(tmp_path, monkeypa
 
     monkeypatch.setattr(MetaworldTaskEnv, "_camera_frame", no_render)
     root = tmp_path / "state"
-    (summary,) = record(MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3"),
-                                              dataset=OutputDatasetConfig(root=root), episodes_per_task=2,
-                                              obs_type="agent_pos", full_state=True))
+    (summary,) = record(
+        MetaworldRecordConfig(
+            env=MetaworldTasksConfig(task="reach-v3"),
+            dataset=OutputDatasetConfig(root=root),
+            episodes_per_task=2,
+            obs_type="agent_pos",
+            full_state=True,
+        )
+    )
     assert summary.recorded == 2
     dataset = LeRobotDataset("local/metaworld_reach-v3", root=root)
     assert set(dataset.meta.features) >= {OBS_STATE, OBS_ENV_STATE, ACTION}
@@ -149,9 +157,13 @@ def test_state_only_recording_has_no_camera_and_never_renders(tmp_path, monkeypa
 @pytest.mark.slow
 def test_worker_processes_record_the_same_dataset(tmp_path):
     def recorded(num_workers):
-        cfg = MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3,coffee-button-v3"),
-                                    dataset=OutputDatasetConfig(root=tmp_path / str(num_workers)),
-                                    episodes_per_task=2, image_size=32, num_workers=num_workers)
+        cfg = MetaworldRecordConfig(
+            env=MetaworldTasksConfig(task="reach-v3,coffee-button-v3"),
+            dataset=OutputDatasetConfig(root=tmp_path / str(num_workers)),
+            episodes_per_task=2,
+            image_size=32,
+            num_workers=num_workers,
+        )
         record(cfg)
         return LeRobotDataset(cfg.dataset.repo_id, root=cfg.dataset.root)
 
@@ -183,7 +195,8 @@ def test_console_script_records_full_state(tmp_path):
     assert tuple(dataset.meta.features[OBS_ENV_STATE]["shape"]) == (39,)
     env_state = column(dataset, OBS_ENV_STATE)
     assert env_state.shape == (len(dataset), 39)
-    # LeRobot's agent_pos is the first 4 entries of the raw observation; its second 18-d frame is the previous step's.
+    # LeRobot's agent_pos is the first 4 entries of the raw observation; its second 18-d frame is the previous
+    # step's.
     torch.testing.assert_close(env_state[:, :4], column(dataset, OBS_STATE))
     torch.testing.assert_close(env_state[1:, 18:36], env_state[:-1, :18])
 
@@ -192,8 +205,17 @@ def record_state_only(argv: list[str]) -> None:
     """`lerobot-hyper-record` in this process, one state-only reach-v3 episode (nothing rendered)."""
     num_threads = torch.get_num_threads()  # main() sets its process to one torch thread
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(sys, "argv", ["lerobot-hyper-record", "--env.task=reach-v3", "--episodes_per_task=1",
-                                    "--obs_type=agent_pos", *argv])
+        patch.setattr(
+            sys,
+            "argv",
+            [
+                "lerobot-hyper-record",
+                "--env.task=reach-v3",
+                "--episodes_per_task=1",
+                "--obs_type=agent_pos",
+                *argv,
+            ],
+        )
         main()
     torch.set_num_threads(num_threads)
 
@@ -212,23 +234,30 @@ def test_old_dataset_flags_still_work_with_a_deprecation_line(tmp_path, capsys):
     record_state_only([f"--root={root}", "--repo_id", "local/old_flags"])
     err = capsys.readouterr().err
     for old, new in (("--root", "--dataset.root"), ("--repo_id", "--dataset.repo_id")):
-        assert (f"lerobot-hyper-record: {old} is deprecated and will be removed in the next release; use {new}."
-                in err.splitlines())
+        assert (
+            f"lerobot-hyper-record: {old} is deprecated and will be removed in the next release; use {new}."
+            in err.splitlines()
+        )
     settings = json.loads((root / "recording.json").read_text())["settings"]
     assert settings["dataset.repo_id"] == "local/old_flags"
 
-    # A dataset the previous release wrote records its settings under the old names; --resume=true still checks it.
+    # A dataset the previous release wrote records its settings under the old names; --resume=true still
+    # checks it.
     record_file = root / "recording.json"
     record_data = json.loads(record_file.read_text())
     old_names = {"dataset.repo_id": "repo_id", "dataset.video": "video"}
-    record_data["settings"] = {old_names.get(key, key): value for key, value in record_data["settings"].items()}
+    record_data["settings"] = {
+        old_names.get(key, key): value for key, value in record_data["settings"].items()
+    }
     record_file.write_text(json.dumps(record_data))
     record_state_only([f"--dataset.root={root}", "--dataset.repo_id=local/old_flags", "--resume=true"])
     assert f"output: {root}" in capsys.readouterr().out
 
 
 def test_an_old_flag_beside_its_new_name_is_an_error(tmp_path):
-    with pytest.raises(ConfigError, match="--root is the deprecated name of --dataset.root; pass --dataset.root only"):
+    with pytest.raises(
+        ConfigError, match="--root is the deprecated name of --dataset.root; pass --dataset.root only"
+    ):
         record_state_only([f"--root={tmp_path / 'a'}", f"--dataset.root={tmp_path / 'b'}"])
     assert not any(tmp_path.iterdir())
 
@@ -278,7 +307,9 @@ def test_keep_failed_keeps_failed_episodes_as_video(tmp_path):
 def test_all_episodes_failing_is_an_error_and_leaves_nothing(tmp_path):
     root = tmp_path / "none"
     cfg = MetaworldRecordConfig(
-        env=MetaworldTasksConfig(task="reach-v3"), dataset=OutputDatasetConfig(root=root), episodes_per_task=2,
+        env=MetaworldTasksConfig(task="reach-v3"),
+        dataset=OutputDatasetConfig(root=root),
+        episodes_per_task=2,
         max_episode_steps=3,
     )
     with pytest.raises(RuntimeError, match="failed all 2 episode"):
@@ -287,8 +318,9 @@ def test_all_episodes_failing_is_an_error_and_leaves_nothing(tmp_path):
 
 
 def test_unknown_task_is_an_error_naming_the_flag(tmp_path):
-    cfg = MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3,fly-v3"),
-                                dataset=OutputDatasetConfig(root=tmp_path / "out"))
+    cfg = MetaworldRecordConfig(
+        env=MetaworldTasksConfig(task="reach-v3,fly-v3"), dataset=OutputDatasetConfig(root=tmp_path / "out")
+    )
     with pytest.raises(ValueError, match=r"--env\.task.*fly-v3") as error:
         record(cfg)
     assert "MT10" in str(error.value) and "push-v3" in str(error.value)
@@ -297,8 +329,11 @@ def test_unknown_task_is_an_error_naming_the_flag(tmp_path):
 
 def test_existing_root_is_an_error_naming_the_flag(tmp_path):
     with pytest.raises(FileExistsError, match="--dataset.root"):
-        record(MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3"),
-                                     dataset=OutputDatasetConfig(root=tmp_path)))
+        record(
+            MetaworldRecordConfig(
+                env=MetaworldTasksConfig(task="reach-v3"), dataset=OutputDatasetConfig(root=tmp_path)
+            )
+        )
 
 
 def test_named_splits():

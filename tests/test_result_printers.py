@@ -1,6 +1,6 @@
-"""The Gen-HypRL results: how lerobot-eval outputs become table rows, the PCA number, which zoo rollouts a split
-reads, and the printers run on results folders (the smoke runs' outputs kept under tests/fixtures, and every
-committed docs/results/gen_hyprl_*/ folder)."""
+"""The Gen-HypRL results: how lerobot-eval outputs become table rows, the PCA number, which zoo rollouts a
+split reads, and the printers run on results folders (the smoke runs' outputs kept under tests/fixtures, and
+every committed docs/results/gen_hyprl_*/ folder)."""
 
 import importlib.util
 import json
@@ -21,7 +21,9 @@ from lerobot_hyper_envs.cheetah_vel.tasks import SPLITS
 ROOT = Path(__file__).resolve().parents[1]
 RECIPES = ROOT / "recipes"
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
-COMMITTED = sorted(p for p in (ROOT / "docs" / "results").glob("gen_hyprl_*") if (p / "settings.json").is_file())
+COMMITTED = sorted(
+    p for p in (ROOT / "docs" / "results").glob("gen_hyprl_*") if (p / "settings.json").is_file()
+)
 
 
 def recipe_module(name: str):
@@ -33,16 +35,25 @@ def recipe_module(name: str):
 
 def write_eval_info(run_dir: Path, per_task: list[tuple[str, int, list[float]]]) -> Path:
     run_dir.mkdir(parents=True)
-    info = {"per_task": [{"task_group": group, "task_id": task_id,
-                          "metrics": {"sum_rewards": rewards, "successes": [False] * len(rewards)}}
-                         for group, task_id, rewards in per_task]}
+    info = {
+        "per_task": [
+            {
+                "task_group": group,
+                "task_id": task_id,
+                "metrics": {"sum_rewards": rewards, "successes": [False] * len(rewards)},
+            }
+            for group, task_id, rewards in per_task
+        ]
+    }
     (run_dir / "eval_info.json").write_text(json.dumps(info))
     return run_dir / "eval_info.json"
 
 
 def test_eval_episodes_are_keyed_by_task_and_summarised_per_sampled_policy(tmp_path):
     tables = recipe_module("gen_hyprl_tables")
-    cheetah = write_eval_info(tmp_path / "cheetah", [("cheetah_vel", 2, [-10.0, -30.0]), ("cheetah_vel", 15, [-5.0])])
+    cheetah = write_eval_info(
+        tmp_path / "cheetah", [("cheetah_vel", 2, [-10.0, -30.0]), ("cheetah_vel", 15, [-5.0])]
+    )
     metaworld = write_eval_info(tmp_path / "mw", [("drawer-close-v3", 0, [1.0]), ("reach-v3", 0, [0.0])])
     assert tables.episode_scores(cheetah, "return") == {"task_2": [-10.0, -30.0], "task_15": [-5.0]}
     assert tables.episode_scores(metaworld, "return") == {"drawer-close-v3": [1.0], "reach-v3": [0.0]}
@@ -52,7 +63,9 @@ def test_eval_episodes_are_keyed_by_task_and_summarised_per_sampled_policy(tmp_p
     assert summary["mean"] == pytest.approx(np.mean([2.0, 30.0])) and summary["top-5"] == summary["mean"]
     scores = list(range(12))
     summary = tables.policy_summary(scores, num_policies=12)
-    assert summary["top-5"] == pytest.approx(np.mean(range(7, 12))) and summary["top-10"] == pytest.approx(6.5)
+    assert summary["top-5"] == pytest.approx(np.mean(range(7, 12))) and summary["top-10"] == pytest.approx(
+        6.5
+    )
 
 
 def test_own_task_rate_counts_generated_latents_nearest_to_their_own_task():
@@ -69,14 +82,23 @@ def test_own_task_rate_counts_generated_latents_nearest_to_their_own_task():
 def test_split_episodes_select_the_splits_velocities(tmp_path):
     split_episodes = recipe_module("zoo_split_episodes").split_episodes
     root = tmp_path / "rollouts"
-    dataset = LeRobotDataset.create(repo_id="local/rollouts", fps=20, root=root, use_videos=False,
-                                    features={"observation.state": {"dtype": "float32", "shape": (2,), "names": None}})
+    dataset = LeRobotDataset.create(
+        repo_id="local/rollouts",
+        fps=20,
+        root=root,
+        use_videos=False,
+        features={"observation.state": {"dtype": "float32", "shape": (2,), "names": None}},
+    )
     in_split = SPLITS["train_10"][:2]
     outside = next(i for i in SPLITS["train"] if i not in SPLITS["train_10"])
     for index in (in_split[0], outside, in_split[1]):
         for _ in range(2):
-            dataset.add_frame({"observation.state": np.zeros(2, np.float32),
-                               "task": instruction_for_velocity(VELOCITIES[index])})
+            dataset.add_frame(
+                {
+                    "observation.state": np.zeros(2, np.float32),
+                    "task": instruction_for_velocity(VELOCITIES[index]),
+                }
+            )
         dataset.save_episode()
     dataset.finalize()
     assert split_episodes(str(root), f"{in_split[0]},{in_split[1]}") == [0, 2]
@@ -86,14 +108,18 @@ def test_split_episodes_select_the_splits_velocities(tmp_path):
 
 
 def print_tables(domain: str, folder: Path) -> str:
-    result = subprocess.run([sys.executable, str(RECIPES / "gen_hyprl_tables.py"), domain, str(folder)],
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, str(RECIPES / "gen_hyprl_tables.py"), domain, str(folder)],
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     return result.stdout
 
 
 def table_lines(printed: str, title_start: str) -> list[list[str]]:
-    """The cells of each row (header excluded) of the printed markdown table whose title starts with `title_start`."""
+    """The cells of each row (header excluded) of the printed markdown table whose title starts with
+    `title_start`."""
     block = printed.split(f"### {title_start}", 1)[1].split("\n### ", 1)[0]
     rows = [line.strip("| ").split(" | ") for line in block.splitlines() if line.startswith("| ")]
     return rows[1:]
@@ -116,9 +142,16 @@ def mean_over_tasks(info: Path, key: str, scale: float) -> float:
 
 def write_success_info(path: Path, successes: dict[str, list[bool]]) -> None:
     path.parent.mkdir(parents=True)
-    info = {"per_task": [{"task_group": task, "task_id": 0,
-                          "metrics": {"successes": values, "sum_rewards": [0.0] * len(values)}}
-                         for task, values in successes.items()]}
+    info = {
+        "per_task": [
+            {
+                "task_group": task,
+                "task_id": 0,
+                "metrics": {"successes": values, "sum_rewards": [0.0] * len(values)},
+            }
+            for task, values in successes.items()
+        ]
+    }
     path.write_text(json.dumps(info))
 
 
@@ -129,8 +162,10 @@ def test_metaworld_tables_average_policies_tasks_and_seeds(tmp_path):
     # Episode e ran policy e mod 4: seed 0's door-open policies succeed in 2/2, 1/2, 0/2, 0/2 episodes.
     door = {0: [True, True, False, False, True, False, False, False], 1: [True] * 8}
     for seed in (0, 1):
-        for split, tasks in (("seen", {"door-open-v3": door[seed], "dial-turn-v3": [False] * 8}),
-                             ("unseen", {"door-lock-v3": [True, False] * 4})):
+        for split, tasks in (
+            ("seen", {"door-open-v3": door[seed], "dial-turn-v3": [False] * 8}),
+            ("unseen", {"door-lock-v3": [True, False] * 4}),
+        ):
             for variant in ("hypformer", "generator"):
                 write_success_info(runs / f"seed{seed}" / "eval" / split / variant / "eval_info.json", tasks)
     printed = print_tables("metaworld", tmp_path)
@@ -142,7 +177,9 @@ def test_metaworld_tables_average_policies_tasks_and_seeds(tmp_path):
     assert seen["**average**"][0] == expected_cell(average)
     summary = table_rows(printed, "Average success %")
     # top-5 / top-10 of 4 policies are all of them; unseen: policies 0 and 2 always succeed, 1 and 3 never.
-    assert summary["`paper`"][:3] == [expected_cell(average)] * 3 and summary["`paper`"][6] == expected_cell([50.0] * 2)
+    assert summary["`paper`"][:3] == [expected_cell(average)] * 3 and summary["`paper`"][6] == expected_cell(
+        [50.0] * 2
+    )
 
 
 def test_metaworld_tables_from_the_smoke_run():
@@ -153,14 +190,23 @@ def test_metaworld_tables_from_the_smoke_run():
     for split, title in (("seen", "Seen tasks"), ("unseen", "Unseen tasks")):
         rows = table_rows(printed, title)
         for column, variant in enumerate(("hypformer", "generator")):
-            values = [mean_over_tasks(s / "eval" / split / variant / "eval_info.json", "successes", 100) for s in seeds]
+            values = [
+                mean_over_tasks(s / "eval" / split / variant / "eval_info.json", "successes", 100)
+                for s in seeds
+            ]
             assert rows["**average**"][column] == expected_cell(values)
     summary = table_rows(printed, "Average success %")
     assert set(summary) == {"`paper`", "`before`", "paper"} and summary["paper"][0] == "70.3"
-    rates = {name: [json.loads((s / "latent_pca.json").read_text())["tasks"]["reach-v3"][name]["own_task_rate"]
-                    for s in seeds] for name in ("HypLatent", "HypFormer")}
+    rates = {
+        name: [
+            json.loads((s / "latent_pca.json").read_text())["tasks"]["reach-v3"][name]["own_task_rate"]
+            for s in seeds
+        ]
+        for name in ("HypLatent", "HypFormer")
+    }
     assert ["`paper`", "reach-v3", expected_cell(rates["HypLatent"]), expected_cell(rates["HypFormer"])] in [
-        row[:4] for row in table_lines(printed, "Generated latents nearest")]
+        row[:4] for row in table_lines(printed, "Generated latents nearest")
+    ]
 
 
 def test_cheetah_vel_tables_from_the_smoke_run():
@@ -171,7 +217,9 @@ def test_cheetah_vel_tables_from_the_smoke_run():
     seeds = sorted((folder / "runs" / largest / "paper").glob("seed*"))
     rows = table_rows(printed, "Test velocities")
     for column, variant in ((0, "hypformer"), (2, "generator")):
-        values = [mean_over_tasks(s / "eval" / "test" / variant / "eval_info.json", "sum_rewards", 1) for s in seeds]
+        values = [
+            mean_over_tasks(s / "eval" / "test" / variant / "eval_info.json", "sum_rewards", 1) for s in seeds
+        ]
         assert rows["**average**"][column] == expected_cell(values)
     teacher = json.loads((folder / "baselines" / "teacher.json").read_text())["tasks"]
     assert rows["**average**"][-1] == f"{np.mean([np.mean(t['returns']) for t in teacher.values()]):.2f}"

@@ -1,5 +1,5 @@
-"""The shared SAC warm start of Cheetah-Vel zoos: relabelled replay, exact folding of the velocity input, storage
-without pickle and reuse, the teacher as a zoo policy at any velocity."""
+"""The shared SAC warm start of Cheetah-Vel zoos: relabelled replay, exact folding of the velocity input,
+storage without pickle and reuse, the teacher as a zoo policy at any velocity."""
 
 import gymnasium as gym
 import numpy as np
@@ -33,8 +33,9 @@ def teacher(tmp_path_factory):
     env = gym.make(GYM_ID, target_velocity=VELOCITIES[1], render_mode=None)
     cache = tmp_path_factory.mktemp("zoo") / "warm_start"
     staging = cache.with_name("warm_start.partial")
-    return train_teacher(env, TRAIN_VELOCITIES, 200, 0, sac_policy_kwargs(ARCHITECTURE), SAC_KWARGS, cache,
-                         staging), cache
+    return train_teacher(
+        env, TRAIN_VELOCITIES, 200, 0, sac_policy_kwargs(ARCHITECTURE), SAC_KWARGS, cache, staging
+    ), cache
 
 
 def test_replay_is_relabelled_with_training_velocities(teacher):
@@ -48,7 +49,9 @@ def test_replay_is_relabelled_with_training_velocities(teacher):
     targets = samples.observations[:, -1].numpy()
     assert set(targets) == set(np.float32(TRAIN_VELOCITIES))  # both velocities drawn
     torch.testing.assert_close(samples.next_observations[:, -1], samples.observations[:, -1])
-    torch.testing.assert_close(samples.observations[:, :-1], torch.from_numpy(buffer.observations[rows, 0, :-1]))
+    torch.testing.assert_close(
+        samples.observations[:, :-1], torch.from_numpy(buffer.observations[rows, 0, :-1])
+    )
     # The reward is recomputed for the drawn target from the stored forward velocity and action.
     expected = cheetah_vel_reward(buffer.x_velocities[rows, 0], buffer.actions[rows, 0], targets)
     np.testing.assert_allclose(samples.rewards[:, 0].numpy(), expected, rtol=1e-5, atol=1e-5)
@@ -58,8 +61,14 @@ def test_specialised_student_is_the_teacher_at_one_velocity(teacher):
     model, _ = teacher
     velocity = TRAIN_VELOCITIES[1]
     env = FlattenObservation(gym.make(GYM_ID, target_velocity=velocity, render_mode=None))
-    student = sb3.SAC("MlpPolicy", env, seed=1, device="cpu", policy_kwargs=sac_policy_kwargs(ARCHITECTURE),
-                      **{**SAC_KWARGS, "learning_starts": 0})
+    student = sb3.SAC(
+        "MlpPolicy",
+        env,
+        seed=1,
+        device="cpu",
+        policy_kwargs=sac_policy_kwargs(ARCHITECTURE),
+        **{**SAC_KWARGS, "learning_starts": 0},
+    )
     specialise(model, velocity, student)
     states, actions = torch.randn(9, 17), torch.rand(9, 6) * 2 - 1
     with_target = torch.cat([states, torch.full((9, 1), velocity)], dim=1)
@@ -70,7 +79,8 @@ def test_specialised_student_is_the_teacher_at_one_velocity(teacher):
             for q_student, q_teacher in zip(mine(states, actions), theirs(with_target, actions), strict=True):
                 torch.testing.assert_close(q_student, q_teacher)
     assert student.log_ent_coef.item() == pytest.approx(model.log_ent_coef.item())
-    # Its replay buffer holds the teacher's transitions, rewarded for this velocity, without the velocity entry.
+    # Its replay buffer holds the teacher's transitions, rewarded for this velocity, without the velocity
+    # entry.
     buffer = student.replay_buffer
     assert buffer.pos == 200 and buffer.observations.shape[-1] == 17
     np.testing.assert_array_equal(buffer.observations[:200], model.replay_buffer.observations[:200, :, :-1])
@@ -78,7 +88,8 @@ def test_specialised_student_is_the_teacher_at_one_velocity(teacher):
     assert buffer.dones[:200].sum() == buffer.timeouts[:200].sum() == 1
     np.testing.assert_allclose(
         buffer.rewards[:200, 0],
-        cheetah_vel_reward(model.replay_buffer.x_velocities[:200, 0], buffer.actions[:200, 0], velocity), rtol=1e-6,
+        cheetah_vel_reward(model.replay_buffer.x_velocities[:200, 0], buffer.actions[:200, 0], velocity),
+        rtol=1e-6,
     )
     student.learn(total_timesteps=20)  # trains from the first step on the filled buffer
     assert student.num_timesteps == 20
@@ -89,8 +100,16 @@ def test_a_saved_teacher_is_reused_only_for_the_same_run(teacher):
     model, cache = teacher
     assert (cache / NETWORKS_FILE).exists() and not cache.with_name("warm_start.partial").exists()
     env = gym.make(GYM_ID, target_velocity=VELOCITIES[1], render_mode=None)
-    reused = train_teacher(env, TRAIN_VELOCITIES, 200, 0, sac_policy_kwargs(ARCHITECTURE), SAC_KWARGS, cache,
-                           cache.with_name("warm_start.partial"))
+    reused = train_teacher(
+        env,
+        TRAIN_VELOCITIES,
+        200,
+        0,
+        sac_policy_kwargs(ARCHITECTURE),
+        SAC_KWARGS,
+        cache,
+        cache.with_name("warm_start.partial"),
+    )
     assert reused.num_timesteps == 200
     for name in ("actor", "critic", "critic_target"):
         for a, b in zip(getattr(reused, name).parameters(), getattr(model, name).parameters(), strict=True):
@@ -101,8 +120,16 @@ def test_a_saved_teacher_is_reused_only_for_the_same_run(teacher):
         np.testing.assert_array_equal(mine[:200], theirs[:200])
     assert reused.replay_buffer.pos == 200
     with pytest.raises(ValueError, match=r"other settings \(\['steps', 'velocities'\]\)"):
-        train_teacher(env, TRAIN_VELOCITIES[:1], 100, 0, sac_policy_kwargs(ARCHITECTURE), SAC_KWARGS, cache,
-                      cache.with_name("warm_start.partial"))
+        train_teacher(
+            env,
+            TRAIN_VELOCITIES[:1],
+            100,
+            0,
+            sac_policy_kwargs(ARCHITECTURE),
+            SAC_KWARGS,
+            cache,
+            cache.with_name("warm_start.partial"),
+        )
 
 
 def test_the_teacher_runs_as_a_zoo_policy_at_any_velocity(teacher):
@@ -112,5 +139,6 @@ def test_the_teacher_runs_as_a_zoo_policy_at_any_velocity(teacher):
     states = torch.randn(5, 17)
     with torch.no_grad():
         expected = model.actor(torch.cat([states, torch.full((5, 1), velocity)], dim=1), deterministic=True)
-    torch.testing.assert_close(act(states, teacher_policy_at(cache, velocity), ARCHITECTURE), expected,
-                               atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(
+        act(states, teacher_policy_at(cache, velocity), ARCHITECTURE), expected, atol=1e-5, rtol=1e-5
+    )

@@ -1,5 +1,5 @@
-"""`lerobot-hyper-zoo` (lerobot_hyper_envs.zoo): SAC on Meta-World's state, each policy's own rollouts, resuming an
-interrupted build, non-finite input, in the real simulators and LeRobotDatasets."""
+"""`lerobot-hyper-zoo` (lerobot_hyper_envs.zoo): SAC on Meta-World's state, each policy's own rollouts,
+resuming an interrupted build, non-finite input, in the real simulators and LeRobotDatasets."""
 
 import json
 
@@ -34,7 +34,10 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 def test_sac_zoo_learns_on_the_metaworld_state_and_records_each_policys_own_rollout(metaworld_sac_zoo):
     zoo = PolicyZoo(metaworld_sac_zoo)
     assert zoo.architecture.dims == (39, 16, 16, 4)
-    assert zoo.architecture.state_keys == ("observation.environment_state",) and zoo.architecture.image_key is None
+    assert (
+        zoo.architecture.state_keys == ("observation.environment_state",)
+        and zoo.architecture.image_key is None
+    )
     assert torch.equal(zoo.input_mean, torch.zeros(39)) and torch.equal(zoo.input_std, torch.ones(39))
     entries = zoo.manifest.entries
     assert [(e.task, e.step) for e in entries] == [(t, s) for t in SAC_ZOO_TASKS for s in SAC_ZOO_STEPS]
@@ -47,7 +50,8 @@ def test_sac_zoo_learns_on_the_metaworld_state_and_records_each_policys_own_roll
     assert rollouts.meta.features["observation.environment_state"]["shape"] == (39,)
     assert rollouts.meta.features["observation.state"]["shape"] == (4,)
     columns = rollouts.hf_dataset.select_columns(
-        ["episode_index", "observation.environment_state", "action"]).with_format("torch")[:]
+        ["episode_index", "observation.environment_state", "action"]
+    ).with_format("torch")[:]
     featurizer = ZooFeaturizer(zoo.architecture, zoo.input_mean, zoo.input_std)
     tasks = {row["episode_index"]: row["tasks"] for row in rollouts.meta.episodes}
     for entry in entries:
@@ -55,9 +59,12 @@ def test_sac_zoo_learns_on_the_metaworld_state_and_records_each_policys_own_roll
         assert tasks[episode] == [entry.instruction]
         frames = columns["episode_index"] == episode
         assert frames.sum() <= SAC_ZOO_EPISODE_LENGTH
-        # Every recorded action is what this policy does on the recorded state: the episode is its own rollout.
+        # Every recorded action is what this policy does on the recorded state: the episode is its own
+        # rollout.
         states = columns["observation.environment_state"][frames]
-        actions = act(featurizer({"observation.environment_state": states}), zoo.load_weights(entry), zoo.architecture)
+        actions = act(
+            featurizer({"observation.environment_state": states}), zoo.load_weights(entry), zoo.architecture
+        )
         torch.testing.assert_close(actions, columns["action"][frames], atol=1e-5, rtol=0)
 
 
@@ -73,53 +80,88 @@ class ScriptedExpert:
 
 
 def test_rollouts_run_past_success_for_the_post_success_states():
-    """A recorded rollout continues `post_success_steps` steps after its success step; until then it is the episode
+    """A recorded rollout continues `post_success_steps` steps after its success step; until then it is the
+    episode
     lerobot-eval runs (which ends at success)."""
     env_cfg = MetaworldMultitaskEnvConfig(task="reach-v3", obs_type="agent_pos", full_state=True)
     recorded = {}
     for name, env_fn, post_success in (
-        ("ends at success", lambda: gym.make("lerobot_hyper/MetaworldTask-v0", **env_cfg.env_kwargs("reach-v3")), None),
+        (
+            "ends at success",
+            lambda: gym.make("lerobot_hyper/MetaworldTask-v0", **env_cfg.env_kwargs("reach-v3")),
+            None,
+        ),
         ("runs on", lambda: make_task_env(env_cfg, "reach-v3"), 3),
     ):
         frames = []
         vector_env = gym.vector.SyncVectorEnv([env_fn])
-        success, returns = rollout(vector_env, ScriptedExpert("reach-v3"), seed=7, post_success_steps=post_success,
-                                   on_step=lambda batch, action, frames=frames: frames.append(batch))
+        success, returns = rollout(
+            vector_env,
+            ScriptedExpert("reach-v3"),
+            seed=7,
+            post_success_steps=post_success,
+            on_step=lambda batch, action, frames=frames: frames.append(batch),
+        )
         vector_env.close()
         recorded[name] = (success[0], returns[0], frames)
     (success, returns, ends), (success_on, returns_on, runs_on) = recorded.values()
-    assert success and success_on and returns == pytest.approx(returns_on)  # return counted up to success alike
+    assert (
+        success and success_on and returns == pytest.approx(returns_on)
+    )  # return counted up to success alike
     assert len(runs_on) == len(ends) + 3 and len(ends) < 100
     for a, b in zip(ends, runs_on, strict=False):
         torch.testing.assert_close(a["observation.environment_state"], b["observation.environment_state"])
 
 
 def test_demos_end_with_the_same_post_success_states(tmp_path):
-    """`lerobot-hyper-record --post_success_steps=3` records the states after success as the zoo records them."""
+    """`lerobot-hyper-record --post_success_steps=3` records the states after success as the zoo records
+    them."""
     from lerobot_hyper_envs.dataset_writer import OutputDatasetConfig
     from lerobot_hyper_envs.metaworld.record import MetaworldRecordConfig, MetaworldTasksConfig, record
 
     lengths = {}
     for steps in (0, 3):
         root = tmp_path / f"post{steps}"
-        record(MetaworldRecordConfig(env=MetaworldTasksConfig(task="reach-v3"), episodes_per_task=1,
-                                     dataset=OutputDatasetConfig(repo_id="local/post", root=root),
-                                     obs_type="agent_pos", full_state=True,
-                                     post_success_steps=steps))
+        record(
+            MetaworldRecordConfig(
+                env=MetaworldTasksConfig(task="reach-v3"),
+                episodes_per_task=1,
+                dataset=OutputDatasetConfig(repo_id="local/post", root=root),
+                obs_type="agent_pos",
+                full_state=True,
+                post_success_steps=steps,
+            )
+        )
         lengths[steps] = LeRobotDataset("local/post", root=root).meta.total_frames
     assert lengths[3] == lengths[0] + 3
 
 
 def bc_zoo_flags(demos, out, **extra) -> list[str]:
     """A state-only behaviour-cloning zoo of the recorded demos, measured and recorded in mw_multitask."""
-    flags = {"source": "bc", "dataset.repo_id": "local/metaworld_test", "dataset.root": demos, "output_dir": out,
-             "image_size": 0, "hidden_dim": 8, "steps": 30, "save_from_step": 10, "save_every": 10,
-             "seeds_per_task": 2, "env.type": "mw_multitask", "env.obs_type": "agent_pos", "env.episode_length": 15,
-             "eval_episodes": 1, "rollout_episodes": 1, **extra}
+    flags = {
+        "source": "bc",
+        "dataset.repo_id": "local/metaworld_test",
+        "dataset.root": demos,
+        "output_dir": out,
+        "image_size": 0,
+        "hidden_dim": 8,
+        "steps": 30,
+        "save_from_step": 10,
+        "save_every": 10,
+        "seeds_per_task": 2,
+        "env.type": "mw_multitask",
+        "env.obs_type": "agent_pos",
+        "env.episode_length": 15,
+        "eval_episodes": 1,
+        "rollout_episodes": 1,
+        **extra,
+    }
     return [f"--{key}={value}" for key, value in flags.items()]
 
 
-def test_an_interrupted_build_resumes_to_the_uninterrupted_zoo(recorded_metaworld_root, tmp_path, monkeypatch):
+def test_an_interrupted_build_resumes_to_the_uninterrupted_zoo(
+    recorded_metaworld_root, tmp_path, monkeypatch
+):
     reference, resumed = tmp_path / "reference", tmp_path / "resumed"
     run_zoo_builder(*bc_zoo_flags(recorded_metaworld_root, reference))
 
@@ -156,7 +198,9 @@ def test_an_interrupted_build_resumes_to_the_uninterrupted_zoo(recorded_metaworl
     zoo, expected = PolicyZoo(resumed), PolicyZoo(reference)
     assert zoo.manifest.complete and zoo.manifest.rollouts_repo_id == "local/resumed_rollouts"
     zoo.manifest.rollouts_repo_id = expected.manifest.rollouts_repo_id  # named after the folder
-    assert zoo.manifest.to_dict() == expected.manifest.to_dict()  # same policies, measurements and rollout indices
+    assert (
+        zoo.manifest.to_dict() == expected.manifest.to_dict()
+    )  # same policies, measurements and rollout indices
     for entry in expected.manifest.entries:
         assert (resumed / entry.file).read_bytes() == (reference / entry.file).read_bytes()
     assert finished.read_bytes() == finished_bytes and finished.stat().st_mtime_ns == finished_mtime  # kept
@@ -186,10 +230,22 @@ def test_an_interrupted_cheetah_build_reuses_its_warm_start(tmp_path, monkeypatc
     from lerobot_hyper_envs.zoo.warm_start import BUFFER_FILE
 
     out = tmp_path / "zoo"
-    flags = ["--source=sac", "--env.type=cheetah_vel", "--env.task=1,3", f"--output_dir={out}", "--steps=30",
-             "--save_from_step=20", "--save_every=10", "--sac_learning_starts=20", "--sac_batch_size=16",
-             "--sac_warm_start_steps=60", "--hidden_dim=8", "--eval_episodes=0", "--rollout_episodes=1",
-             "--env.episode_length=20"]
+    flags = [
+        "--source=sac",
+        "--env.type=cheetah_vel",
+        "--env.task=1,3",
+        f"--output_dir={out}",
+        "--steps=30",
+        "--save_from_step=20",
+        "--save_every=10",
+        "--sac_learning_starts=20",
+        "--sac_batch_size=16",
+        "--sac_warm_start_steps=60",
+        "--hidden_dim=8",
+        "--eval_episodes=0",
+        "--rollout_episodes=1",
+        "--env.episode_length=20",
+    ]
 
     def interrupt(self, *args, **kwargs):
         raise KeyboardInterrupt
@@ -216,20 +272,32 @@ def test_an_interrupted_cheetah_build_reuses_its_warm_start(tmp_path, monkeypatc
 
 def test_non_finite_demos_stop_the_build_with_the_key(tmp_path):
     root = tmp_path / "demos"
-    features = {key: {"dtype": "float32", "shape": (4,), "names": None} for key in ("observation.state", "action")}
-    dataset = LeRobotDataset.create(repo_id="local/nan", fps=10, root=root, features=features, use_videos=False)
+    features = {
+        key: {"dtype": "float32", "shape": (4,), "names": None} for key in ("observation.state", "action")
+    }
+    dataset = LeRobotDataset.create(
+        repo_id="local/nan", fps=10, root=root, features=features, use_videos=False
+    )
     for step in range(5):
         action = np.full(4, np.nan if step == 3 else 0.1, dtype=np.float32)
         dataset.add_frame({"observation.state": np.zeros(4, np.float32), "action": action, "task": "reach"})
     dataset.save_episode()
     dataset.finalize()
     with pytest.raises(ValueError, match="'action' contains NaN"):
-        run_zoo_builder("--source=bc", "--dataset.repo_id=local/nan", f"--dataset.root={root}",
-                        f"--output_dir={tmp_path / 'zoo'}", "--image_size=0", "--steps=10", "--save_from_step=10")
+        run_zoo_builder(
+            "--source=bc",
+            "--dataset.repo_id=local/nan",
+            f"--dataset.root={root}",
+            f"--output_dir={tmp_path / 'zoo'}",
+            "--image_size=0",
+            "--steps=10",
+            "--save_from_step=10",
+        )
 
 
 def test_sac_checkpoints_are_zoo_mlps():
-    """The zoo's SAC weights run through `run_target_mlp` exactly as stable-baselines3's deterministic actor."""
+    """The zoo's SAC weights run through `run_target_mlp` exactly as stable-baselines3's deterministic
+    actor."""
     from gymnasium.wrappers import FlattenObservation
     from stable_baselines3 import SAC
 
@@ -248,7 +316,8 @@ def test_sac_checkpoints_are_zoo_mlps():
 
 @pytest.mark.parametrize("env_type", ["metaworld", "mw_multitask"])
 def test_zoo_policies_are_measured_in_either_metaworld_env(env_type, monkeypatch):
-    """The zoo builder's evaluator runs one sub-env per policy in the real simulator and reports each one's success
+    """The zoo builder's evaluator runs one sub-env per policy in the real simulator and reports each one's
+    success
     and return (episodes cut short: success semantics, not skill, are under test)."""
     from lerobot.envs.configs import MetaworldEnv
 
@@ -265,8 +334,9 @@ def test_zoo_policies_are_measured_in_either_metaworld_env(env_type, monkeypatch
         env_cfg = MetaworldEnv(task="reach-v3")
     else:
         env_cfg = MetaworldMultitaskEnvConfig(task="reach-v3", observation_size=32, episode_length=5)
-    architecture = ZooArchitecture(dims=ZOO_DIMS, state_keys=("observation.state",), image_key="observation.image",
-                                   image_size=4)
+    architecture = ZooArchitecture(
+        dims=ZOO_DIMS, state_keys=("observation.state",), image_key="observation.image", image_size=4
+    )
     evaluator = ZooEvaluator(env_cfg, ZooFeaturizer(architecture), episodes=1, seed=0)
     try:
         weights = kaiming_rows(MLPShape(ZOO_DIMS), count=2, generator=torch.Generator().manual_seed(0))
@@ -280,16 +350,20 @@ def test_zoo_policies_are_measured_in_either_metaworld_env(env_type, monkeypatch
 
 
 def test_policy_package_imports_no_simulator_or_rl_library():
-    """What acting needs (format, featurizer, the policy) imports neither stable-baselines3 nor an env plugin."""
+    """What acting needs (format, featurizer, the policy) imports neither stable-baselines3 nor an env
+    plugin."""
     import ast
     from pathlib import Path
 
     package = Path(__file__).resolve().parents[1] / "policies" / "lerobot_policy_hyper" / "gen_hyprl"
     for path in package.rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else ([node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            )
             for name in names:
-                assert not name.startswith(("stable_baselines3", "lerobot_hyper_envs", "metaworld", "gymnasium")), (
-                    f"{path.relative_to(package)} imports {name}"
-                )
+                assert not name.startswith(
+                    ("stable_baselines3", "lerobot_hyper_envs", "metaworld", "gymnasium")
+                ), f"{path.relative_to(package)} imports {name}"

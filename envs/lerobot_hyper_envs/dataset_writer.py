@@ -1,11 +1,12 @@
 """The skeleton every dataset writer of this package shares: the Meta-World and ManiSkill recorders, LIBERO
 replay and LIBERO convert. Each turns a list of source episodes (a task's k-th expert episode, one demo of an
-hdf5 file, one episode of a source dataset) into a LeRobotDataset at `--dataset.root`; this module does the rest,
-the same for all of them:
+hdf5 file, one episode of a source dataset) into a LeRobotDataset at `--dataset.root`; this module does the
+rest, the same for all of them:
 
-- Flags: the dataset written is `--dataset.repo_id`, `--dataset.root` and `--dataset.video` (`OutputDatasetConfig`,
-  LeRobot's `lerobot-record` names); the previous release's `--repo_id`, `--root` and `--video` are accepted for
-  one more release (`DEPRECATED_DATASET_FLAGS`).
+- Flags: the dataset written is `--dataset.repo_id`, `--dataset.root` and `--dataset.video`
+(`OutputDatasetConfig`,
+  LeRobot's `lerobot-record` names); the previous release's `--repo_id`, `--root` and `--video` are accepted
+  for one more release (`DEPRECATED_DATASET_FLAGS`).
 
 - Staging: the dataset is written into `<root>.partial/dataset`, in a folder this run creates, and moved to
   `<root>` only once every source episode is done, so `<root>` never holds a partial dataset.
@@ -46,10 +47,12 @@ RECORD_FILE = "recording.json"
 DATASET_DIR = "dataset"
 # Flags that change how a run goes, not what it writes: they may differ between a run and its resumption.
 RUN_ONLY_FLAGS = ("resume", "num_workers", "dataset.root")
-# The previous release's names of the `--dataset.*` flags, accepted until the next one (and read in the settings
-# its runs recorded, so that they resume).
+# The previous release's names of the `--dataset.*` flags, accepted until the next one (and read in the
+# settings its runs recorded, so that they resume).
 DEPRECATED_DATASET_FLAGS = {
-    "--repo_id": "--dataset.repo_id", "--root": "--dataset.root", "--video": "--dataset.video",
+    "--repo_id": "--dataset.repo_id",
+    "--root": "--dataset.root",
+    "--video": "--dataset.video",
 }
 
 
@@ -65,7 +68,8 @@ class OutputDatasetConfig:
     video: bool = False
 
     def resolve(self, default_repo_id: str) -> None:
-        """Fill in the defaults: `default_repo_id` when no repo id is given, then the root from the repo id."""
+        """Fill in the defaults: `default_repo_id` when no repo id is given, then the root from the repo
+        id."""
         if self.repo_id is None:
             self.repo_id = default_repo_id
         self.root = HF_LEROBOT_HOME / self.repo_id if self.root is None else Path(self.root)
@@ -141,9 +145,18 @@ class DatasetWriter:
     frames go to `add_frame`, then `finish_episode` saves or drops them and records the episode as
     finished."""
 
-    def __init__(self, tool: str, spec: DatasetSpec, settings: dict, resume: bool, keep_failed: bool,
-                 title: str, nothing_recorded: str, group_header: str = "task",
-                 failed_what: str = "failed episodes"):
+    def __init__(
+        self,
+        tool: str,
+        spec: DatasetSpec,
+        settings: dict,
+        resume: bool,
+        keep_failed: bool,
+        title: str,
+        nothing_recorded: str,
+        group_header: str = "task",
+        failed_what: str = "failed episodes",
+    ):
         """`nothing_recorded`: the error when no episode is saved, formatted with `failed` (how many
         failed)."""
         self.tool, self.spec, self.settings = tool, spec, settings
@@ -175,8 +188,11 @@ class DatasetWriter:
             _write_json(self.staging / PROGRESS_FILE, self._progress(complete=False))
         if self.dataset is None:
             self.dataset = LeRobotDataset.create(
-                repo_id=self.spec.repo_id, fps=self.spec.fps, features=self.spec.features,
-                root=self.staging / DATASET_DIR, robot_type=self.spec.robot_type,
+                repo_id=self.spec.repo_id,
+                fps=self.spec.fps,
+                features=self.spec.features,
+                root=self.staging / DATASET_DIR,
+                robot_type=self.spec.robot_type,
                 use_videos=self.spec.use_videos,
             )
         self._videos = VideoEncodingManager(self.dataset)
@@ -199,8 +215,10 @@ class DatasetWriter:
     def _open_staging(self) -> None:
         record = _read_json(self.staging / PROGRESS_FILE)
         if record is None:
-            raise FileExistsError(f"{self.staging} exists and was not created by {self.tool}; move it away "
-                                  "or choose another --dataset.root.")
+            raise FileExistsError(
+                f"{self.staging} exists and was not created by {self.tool}; move it away "
+                "or choose another --dataset.root."
+            )
         if not self.resume:
             raise FileExistsError(
                 f"{self.staging} holds an interrupted {self.tool} run ({len(record.get('finished', []))} "
@@ -209,8 +227,9 @@ class DatasetWriter:
         self._check_settings(record, self.staging)
         self._load_progress(record)
         saved = sum(g.recorded for g in self.groups.values())
-        logging.info(f"Resuming {self.staging}: {len(self.finished)} source episode(s) finished, "
-                     f"{saved} saved.")
+        logging.info(
+            f"Resuming {self.staging}: {len(self.finished)} source episode(s) finished, {saved} saved."
+        )
         dataset_dir = self.staging / DATASET_DIR
         if saved == 0:
             # No episode was saved: the folder holds no work, at most the metadata of an empty dataset.
@@ -233,7 +252,8 @@ class DatasetWriter:
     def _check_settings(self, record: dict, where: Path) -> None:
         if record.get("tool") != self.tool:
             raise FileExistsError(
-                f"{where} was written by {record.get('tool')!r}, not {self.tool}; choose another --dataset.root."
+                f"{where} was written by {record.get('tool')!r}, not {self.tool}; choose another "
+                "--dataset.root."
             )
         theirs = renamed_settings(record.get("settings", {}), DEPRECATED_DATASET_FLAGS)
         for key in sorted(set(theirs) | set(self.settings)):
@@ -249,9 +269,13 @@ class DatasetWriter:
         self.groups = {g["name"]: GroupSummary(**g) for g in record.get("groups", [])}
 
     def _progress(self, complete: bool) -> dict:
-        return {"tool": self.tool, "complete": complete, "settings": self.settings,
-                "finished": sorted(self.finished),
-                "groups": [dataclasses.asdict(g) for g in self.groups.values()]}
+        return {
+            "tool": self.tool,
+            "complete": complete,
+            "settings": self.settings,
+            "finished": sorted(self.finished),
+            "groups": [dataclasses.asdict(g) for g in self.groups.values()],
+        }
 
     # ---- writing ---------------------------------------------------------------------------------------
     def pending(self, episodes: Iterable[SourceEpisode]) -> list[SourceEpisode]:
@@ -322,31 +346,48 @@ class DatasetWriter:
         # A staging folder this run created and that holds no finished work goes: a new run starts cleanly.
         if self.created_staging and self.staging.exists() and (not self.finished or not recorded):
             shutil.rmtree(self.staging)
-        kept = (f"the {len(self.finished)} finished source episode(s) are in {self.staging}"
-                if self.staging.exists() else f"nothing was written ({self.root} does not exist)")
+        kept = (
+            f"the {len(self.finished)} finished source episode(s) are in {self.staging}"
+            if self.staging.exists()
+            else f"nothing was written ({self.root} does not exist)"
+        )
         if exc_type is not None:
             again = ": run the same command with --resume=true to continue" if self.staging.exists() else ""
             logging.error(f"{self.tool} failed; {kept}{again}.")
             return
         self.print_summary()
         if not complete and not self._stop:
-            raise RuntimeError(f"{self.tool} ended with {len(self.finished)} of {len(self._keys)} source "
-                               "episodes finished and no stop request.")
+            raise RuntimeError(
+                f"{self.tool} ended with {len(self.finished)} of {len(self._keys)} source "
+                "episodes finished and no stop request."
+            )
         if not complete:
             again = "with --resume=true to continue" if self.staging.exists() else "again to start over"
-            raise Interrupted(f"{self.tool} stopped after {len(self.finished)} of {len(self._keys)} source "
-                              f"episodes; {kept}. Run the same command {again}.", self._stop.signum)
+            raise Interrupted(
+                f"{self.tool} stopped after {len(self.finished)} of {len(self._keys)} source "
+                f"episodes; {kept}. Run the same command {again}.",
+                self._stop.signum,
+            )
         if not recorded:
             failed = sum(g.failed for g in self.groups.values())
             earlier = "" if self.created_staging else f"; {self.staging} of the earlier runs stays"
-            raise RuntimeError(f"{self.nothing_recorded.format(failed=failed)}: no dataset was "
-                               f"written{earlier}. Pass --keep_failed=true to keep failed episodes.")
+            raise RuntimeError(
+                f"{self.nothing_recorded.format(failed=failed)}: no dataset was "
+                f"written{earlier}. Pass --keep_failed=true to keep failed episodes."
+            )
 
     def print_summary(self) -> None:
         extra = next((list(g.maxima) for g in self.groups.values() if g.maxima), [])
-        rows = [(g.name, g.recorded, g.failed, g.frames,
-                 *(f"{g.maxima[k]:.2e}" if k in g.maxima else "-" for k in extra))
-                for g in self.groups.values()]
+        rows = [
+            (
+                g.name,
+                g.recorded,
+                g.failed,
+                g.frames,
+                *(f"{g.maxima[k]:.2e}" if k in g.maxima else "-" for k in extra),
+            )
+            for g in self.groups.values()
+        ]
         if not extra:
             rows.append(("total", *(sum(row[i] for row in rows) for i in (1, 2, 3))))
         width = max(len(self.group_header), *(len(str(row[0])) for row in rows))

@@ -2,11 +2,11 @@
 
 LeRobot's CLIs import this package (its distribution name starts with `lerobot_policy_`); importing the
 configuration modules registers `--policy.type=detach`, `hyper_lora`, `mt_lora` and `gen_hyprl`. Nothing here
-imports a simulator, peft, stable-baselines3 or matplotlib, or changes LeRobot: a policy whose extra is missing
-fails when it is built, naming the extra.
+imports a simulator, peft, stable-baselines3 or matplotlib, or changes LeRobot: a policy whose extra is
+missing fails when it is built, naming the extra.
 
-This is also the only module of the distribution LeRobot imports (LeRobot 0.4.4 discovers no env plugins), so it
-calls the env plugins' entry point, `lerobot_hyper_envs.register_env_types()`, which registers `--env.type=
+This is also the only module of the distribution LeRobot imports (LeRobot 0.4.4 discovers no env plugins), so
+it calls the env plugins' entry point, `lerobot_hyper_envs.register_env_types()`, which registers `--env.type=
 mw_multitask`, `cheetah_vel` and `maniskill3` from their config modules alone.
 """
 

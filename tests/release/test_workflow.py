@@ -250,8 +250,14 @@ def test_gen_hyprl_zoo_stages_and_eval(data, tmp_path):
             if previous is None
             else [f"--policy.path={previous}"]
         )
-        previous = train(tmp_path / stage, zoo / "rollouts", *start, f"--policy.stage={stage}", steps=2,
-                         repo_id=manifest["rollouts_repo_id"])
+        previous = train(
+            tmp_path / stage,
+            zoo / "rollouts",
+            *start,
+            f"--policy.stage={stage}",
+            steps=2,
+            repo_id=manifest["rollouts_repo_id"],
+        )
         assert json.loads((previous / "config.json").read_text())["stage"] == stage
     evaluate(previous, tmp_path / "eval")
     assert_reloads_identically(previous, data, tmp_path)

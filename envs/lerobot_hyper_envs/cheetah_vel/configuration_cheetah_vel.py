@@ -1,11 +1,13 @@
 """`--env.type=cheetah_vel`: the LeRobot env config of Cheetah-Vel.
 
 `--env.task` is a comma list of Prompt-DT task indices (0-39) and split names (`train`, `test`, `train_10`,
-`train_20`, `train_25`; see `tasks.py`). Each item is one group of `eval_info.json` (`per_group`) with one vector env
-per velocity (`per_task`: `task_group` = the item, `task_id` = the velocity's task index), so a single
+`train_20`, `train_25`; see `tasks.py`). Each item is one group of `eval_info.json` (`per_group`) with one
+vector env per velocity (`per_task`: `task_group` = the item, `task_id` = the velocity's task index), so a
+single
 `lerobot-eval --env.task=test` reports each velocity and their average: on LeRobot 0.7 through its `envhub`
 integration (`sim_settings`, see `lerobot_hyper_envs.envhub`), on 0.4.4 through `build_vector_envs`
-(`lerobot_hyper_envs.make_env_routing`). This module imports no simulator: MuJoCo is imported when an env is built.
+(`lerobot_hyper_envs.make_env_routing`). This module imports no simulator: MuJoCo is imported when an env is
+built.
 """
 
 from dataclasses import dataclass, field
@@ -59,7 +61,8 @@ class CheetahVelEnvConfig(EnvHubConfigMixin, EnvConfig):
     fps: int = FPS
     episode_length: int = EPISODE_LENGTH
     render_mode: str = "rgb_array"
-    # lerobot-eval's videos: frame size, and MuJoCo's shadows / reflections / skybox (about 4x slower without a GPU).
+    # lerobot-eval's videos: frame size, and MuJoCo's shadows / reflections / skybox (about 4x slower without
+    # a GPU).
     render_size: int = RENDER_SIZE
     render_effects: bool = False
     features: dict[str, PolicyFeature] = field(
@@ -111,7 +114,8 @@ class CheetahVelEnvConfig(EnvHubConfigMixin, EnvConfig):
         indices = self.task_indices
         if len(indices) != 1:
             raise ConfigError(
-                f"--env.task={self.task!r} names {len(indices)} velocities; gym_kwargs describes one. Build several "
+                f"--env.task={self.task!r} names {len(indices)} velocities; gym_kwargs describes one. Build "
+                "several "
                 f"with LeRobot's make_env (what lerobot-eval calls) or pass one task index "
                 f"({', '.join(map(str, indices))})."
             )
@@ -133,11 +137,14 @@ class CheetahVelEnvConfig(EnvHubConfigMixin, EnvConfig):
     def build_vector_envs(
         self, n_envs: int, use_async_envs: bool = False
     ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
-        """{group: {task index: vector env of `n_envs` copies of that velocity's env}}: LeRobot 0.4.4's envs."""
+        """{group: {task index: vector env of `n_envs` copies of that velocity's env}}: LeRobot 0.4.4's
+        envs."""
         env_cls = gym.vector.AsyncVectorEnv if use_async_envs and n_envs > 1 else gym.vector.SyncVectorEnv
         return {
             group: {
-                index: env_cls([self._env_factory(index)] * n_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+                index: env_cls(
+                    [self._env_factory(index)] * n_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP
+                )
                 for index in indices
             }
             for group, indices in self.task_groups.items()

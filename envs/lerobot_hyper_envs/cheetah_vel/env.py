@@ -1,9 +1,9 @@
 """MuJoCo HalfCheetah (gymnasium v5) with the Cheetah-Vel target-velocity reward of MAML / MACAW / Prompt-DT.
 
 reward = -|forward velocity - target velocity| - 0.05 * |action|^2, episodes of 200 steps, no termination.
-Observations are gymnasium's 17-d HalfCheetah state (qpos without root x, qvel) under the key `agent_pos`, which
-LeRobot maps to `observation.state`. Prompt-DT also appends the torso's centre of mass (20-d); its x coordinate
-grows without bound over an episode and says nothing about the target, so it is left out here.
+Observations are gymnasium's 17-d HalfCheetah state (qpos without root x, qvel) under the key `agent_pos`,
+which LeRobot maps to `observation.state`. Prompt-DT also appends the torso's centre of mass (20-d); its x
+coordinate grows without bound over an episode and says nothing about the target, so it is left out here.
 """
 
 import mujoco
@@ -15,25 +15,38 @@ from .configuration_cheetah_vel import EPISODE_LENGTH, RENDER_SIZE, STATE_KEY
 from .tasks import instruction_for_velocity
 
 CTRL_COST_WEIGHT = 0.05  # 0.5 * 1e-1 in the Prompt-DT / MACAW reward
-# Shadows, reflections and the skybox make a frame about 4x slower on software OpenGL (no GPU), and lerobot-eval
-# renders every step of up to 10 episodes per task.
-RENDER_EFFECTS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX)
+# Shadows, reflections and the skybox make a frame about 4x slower on software OpenGL (no GPU), and
+# lerobot-eval renders every step of up to 10 episodes per task.
+RENDER_EFFECTS = (
+    mujoco.mjtRndFlag.mjRND_SHADOW,
+    mujoco.mjtRndFlag.mjRND_REFLECTION,
+    mujoco.mjtRndFlag.mjRND_SKYBOX,
+)
 
 
 def cheetah_vel_reward(x_velocity, action, target_velocity):
-    """Reward for running at `target_velocity`; broadcasts over arrays so replay buffers can relabel targets."""
+    """Reward for running at `target_velocity`; broadcasts over arrays so replay buffers can relabel
+    targets."""
     return -np.abs(x_velocity - target_velocity) - CTRL_COST_WEIGHT * np.sum(np.square(action), axis=-1)
 
 
 class CheetahVelEnv(HalfCheetahEnv):
     """HalfCheetah rewarded for running at `target_velocity`; truncates itself after `episode_length` steps.
 
-    The time limit lives here rather than in a `TimeLimit` wrapper so that LeRobot, which reads `task_description`
-    and `_max_episode_steps` from the unwrapped sub-environments, sees them on the env itself.
+    The time limit lives here rather than in a `TimeLimit` wrapper so that LeRobot, which reads
+    `task_description` and `_max_episode_steps` from the unwrapped sub-environments, sees them on the env
+    itself.
     """
 
-    def __init__(self, target_velocity: float = 1.0, task: str = "", episode_length: int = EPISODE_LENGTH,
-                 render_size: int = RENDER_SIZE, render_effects: bool = False, **kwargs):
+    def __init__(
+        self,
+        target_velocity: float = 1.0,
+        task: str = "",
+        episode_length: int = EPISODE_LENGTH,
+        render_size: int = RENDER_SIZE,
+        render_effects: bool = False,
+        **kwargs,
+    ):
         super().__init__(ctrl_cost_weight=CTRL_COST_WEIGHT, width=render_size, height=render_size, **kwargs)
         self._effects_to_disable = () if render_effects else RENDER_EFFECTS
         self.target_velocity = float(target_velocity)
@@ -51,7 +64,9 @@ class CheetahVelEnv(HalfCheetahEnv):
 
     def render(self):
         if self._effects_to_disable and self.render_mode in ("rgb_array", "depth_array"):
-            scene = self.mujoco_renderer._get_viewer(self.render_mode).scn  # gymnasium makes the viewer lazily
+            scene = self.mujoco_renderer._get_viewer(
+                self.render_mode
+            ).scn  # gymnasium makes the viewer lazily
             for flag in self._effects_to_disable:
                 scene.flags[flag] = 0
             self._effects_to_disable = ()

@@ -1,11 +1,12 @@
 """Convert a LIBERO LeRobotDataset with other camera names or image sizes into the `lerobot/libero` schema.
 
-The Hub's LIBERO-90 variants name the wrist camera `observation.images.wrist_image` (IPEC-COMMUNITY, yzembodied, ...)
-where `lerobot/libero` and `lerobot-eval --env.type=libero` say `observation.images.image2`. Keys are mapped with
-LeRobot's own rename step and `--rename_map` format (the flag `lerobot-train` and `lerobot-eval` take); images of
-another size are resized with `lerobot_hyper.images.resize_uint8_hwc`. Nothing is re-simulated: such datasets carry no
-simulator states, so this copies frames, actions and task strings. LeRobot v2.1 datasets must first go through
-LeRobot's own `python -m lerobot.datasets.v30.convert_dataset_v21_to_v30`.
+The Hub's LIBERO-90 variants name the wrist camera `observation.images.wrist_image` (IPEC-COMMUNITY,
+yzembodied, ...) where `lerobot/libero` and `lerobot-eval --env.type=libero` say `observation.images.image2`.
+Keys are mapped with LeRobot's own rename step and `--rename_map` format (the flag `lerobot-train` and
+`lerobot-eval` take); images of another size are resized with `lerobot_hyper.images.resize_uint8_hwc`. Nothing
+is re-simulated: such datasets carry no simulator states, so this copies frames, actions and task strings.
+LeRobot v2.1 datasets must first go through LeRobot's own `python -m
+lerobot.datasets.v30.convert_dataset_v21_to_v30`.
 
 The dataset is written to `<root>.partial` and moved to `--dataset.root` when complete; an interrupted run
 (SIGINT, SIGTERM) keeps its finished episodes there and `--resume=true` continues it
@@ -15,8 +16,10 @@ The dataset is written to `<root>.partial` and moved to `--dataset.root` when co
 `lerobot-eval --rename_map='{"observation.images.image2": "observation.images.wrist_image"}'`.)
 
 Example:
-    lerobot-hyper-libero-convert --source.repo_id=IPEC-COMMUNITY/libero_90_no_noops_lerobot --source.root=/data/l90 \
-        --rename_map='{"observation.images.wrist_image": "observation.images.image2"}' --dataset.root=data/libero90
+    lerobot-hyper-libero-convert --source.repo_id=IPEC-COMMUNITY/libero_90_no_noops_lerobot
+    --source.root=/data/l90 \
+        --rename_map='{"observation.images.wrist_image": "observation.images.image2"}'
+        --dataset.root=data/libero90
 """
 
 import logging
@@ -78,7 +81,8 @@ class LiberoConvertConfig:
 
 
 def renamed_features(source: LeRobotDataset, rename_map: dict[str, str]) -> dict[str, dict]:
-    """The source's features under the renamed keys, images counted at the schema's size (they get resized)."""
+    """The source's features under the renamed keys, images counted at the schema's size (they get
+    resized)."""
     features = RenameObservationsProcessorStep(rename_map=rename_map).observation(dict(source.meta.features))
     for key in IMAGE_KEYS:
         if key in features and features[key]["dtype"] in ("image", "video"):
@@ -101,16 +105,29 @@ def to_frame(item: dict, rename: RenameObservationsProcessorStep) -> dict:
 @parser.wrap()
 def convert(cfg: LiberoConvertConfig) -> list[GroupSummary]:
     source = LeRobotDataset(cfg.source.repo_id, root=cfg.source.root, episodes=cfg.source.episodes)
-    check_libero_features(renamed_features(source, cfg.rename_map),
-                          f"--source.repo_id={cfg.source.repo_id} after --rename_map={cfg.rename_map}")
+    check_libero_features(
+        renamed_features(source, cfg.rename_map),
+        f"--source.repo_id={cfg.source.repo_id} after --rename_map={cfg.rename_map}",
+    )
     rename = RenameObservationsProcessorStep(rename_map=cfg.rename_map)
-    spec = DatasetSpec(repo_id=cfg.dataset.repo_id, root=cfg.dataset.root, fps=FPS,
-                       features=libero_features(cfg.dataset.video), robot_type=source.meta.robot_type or ROBOT_TYPE,
-                       use_videos=cfg.dataset.video)
+    spec = DatasetSpec(
+        repo_id=cfg.dataset.repo_id,
+        root=cfg.dataset.root,
+        fps=FPS,
+        features=libero_features(cfg.dataset.video),
+        robot_type=source.meta.robot_type or ROBOT_TYPE,
+        use_videos=cfg.dataset.video,
+    )
     writer = DatasetWriter(
-        "lerobot-hyper-libero-convert", spec, flag_settings(cfg), cfg.resume, keep_failed=False,
-        title=f"LIBERO conversion of {cfg.source.repo_id}", nothing_recorded="The source has no frame ({failed})",
-        group_header="source", failed_what="source episodes that failed",
+        "lerobot-hyper-libero-convert",
+        spec,
+        flag_settings(cfg),
+        cfg.resume,
+        keep_failed=False,
+        title=f"LIBERO conversion of {cfg.source.repo_id}",
+        nothing_recorded="The source has no frame ({failed})",
+        group_header="source",
+        failed_what="source episodes that failed",
     )
     # Source frames by episode (the selected episodes only, in dataset order).
     episode_of_frame = [int(e) for e in source.hf_dataset["episode_index"]]
@@ -121,7 +138,9 @@ def convert(cfg: LiberoConvertConfig) -> list[GroupSummary]:
     with writer:
         pending = writer.pending(episodes)
         logging.info(f"Converting {len(pending)} of {len(episodes)} episode(s)")
-        for episode in tqdm(writer.until_stopped(pending), total=len(pending), desc="episodes", unit="episode"):
+        for episode in tqdm(
+            writer.until_stopped(pending), total=len(pending), desc="episodes", unit="episode"
+        ):
             for index in frames_of[episode.index]:
                 writer.add_frame(to_frame(source[index], rename))
             writer.finish_episode(episode, success=True)

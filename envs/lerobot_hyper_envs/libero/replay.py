@@ -1,12 +1,15 @@
-"""Replay LIBERO's hdf5 demonstrations in the LIBERO simulator into a LeRobotDataset with the `lerobot/libero` schema.
+"""Replay LIBERO's hdf5 demonstrations in the LIBERO simulator into a LeRobotDataset with the `lerobot/libero`
+schema.
 
 LIBERO has no scripted experts, so the demos are the human teleoperation files LIBERO distributes
-(`<task>_demo.hdf5`: `data/demo_<i>/actions` and `.../states`, the flattened MuJoCo state before each action, and
-`data.attrs["problem_info"]` with the instruction). Each demo is replayed the way OpenVLA regenerated the datasets the
-Hub's LIBERO sets come from: LeRobot's own `LiberoEnv` (the env of `lerobot-eval --env.type=libero`) is put into the
-demo's first state and steps through its actions; frames are what that env then shows a policy
-(`schema.observation_to_frame`). A replay stops when the simulator reports success; demos that never succeed are
-dropped unless `--keep_failed=true`. The summary reports how far each replay drifted from the recorded states.
+(`<task>_demo.hdf5`: `data/demo_<i>/actions` and `.../states`, the flattened MuJoCo state before each action,
+and
+`data.attrs["problem_info"]` with the instruction). Each demo is replayed the way OpenVLA regenerated the
+datasets the Hub's LIBERO sets come from: LeRobot's own `LiberoEnv` (the env of `lerobot-eval
+--env.type=libero`) is put into the demo's first state and steps through its actions; frames are what that env
+then shows a policy (`schema.observation_to_frame`). A replay stops when the simulator reports success; demos
+that never succeed are dropped unless `--keep_failed=true`. The summary reports how far each replay drifted
+from the recorded states.
 
 The dataset is written to `<root>.partial` and moved to `--dataset.root` when complete; an interrupted run
 (SIGINT, SIGTERM) keeps its finished demos there and `--resume=true` continues it
@@ -84,7 +87,9 @@ class LiberoReplayConfig:
         names = [path.name for path in files]
         repeated = sorted({name for name in names if names.count(name) > 1})
         if repeated:  # the summary and the resume bookkeeping know a file by its name
-            raise ConfigError(f"--hdf5 names several files called {repeated}; give each file a distinct name.")
+            raise ConfigError(
+                f"--hdf5 names several files called {repeated}; give each file a distinct name."
+            )
         return files
 
 
@@ -106,12 +111,15 @@ def find_task(bddl_name: str):
 
 
 def bddl_file_of(data: h5py.Group, path: Path) -> str:
-    """The bddl file name a LIBERO hdf5 records (its absolute path is that of the machine it was recorded on)."""
+    """The bddl file name a LIBERO hdf5 records (its absolute path is that of the machine it was recorded
+    on)."""
     if "bddl_file_name" in data.attrs:
         return Path(str(data.attrs["bddl_file_name"])).name
     if "env_args" in data.attrs:
         return Path(json.loads(data.attrs["env_args"])["env_kwargs"]["bddl_file_name"]).name
-    raise KeyError(f"{path}: data.attrs has neither 'bddl_file_name' nor 'env_args'; is it a LIBERO demo file?")
+    raise KeyError(
+        f"{path}: data.attrs has neither 'bddl_file_name' nor 'env_args'; is it a LIBERO demo file?"
+    )
 
 
 def is_noop(action: np.ndarray, previous: np.ndarray | None) -> bool:
@@ -122,13 +130,17 @@ def replay_demo(writer: DatasetWriter, env, demo: h5py.Group, cfg: LiberoReplayC
     """Replay one demo into the dataset's episode buffer. Returns (success, max state drift)."""
     actions = np.asarray(demo["actions"], dtype=np.float32)
     states = np.asarray(demo["states"])
-    env.reset(seed=0)  # sets LeRobot's control mode; the demo's own first state replaces the scene right after
+    env.reset(
+        seed=0
+    )  # sets LeRobot's control mode; the demo's own first state replaces the scene right after
     observation = env._format_raw_obs(env._env.set_init_state(states[0]))
     drift, previous, success = 0.0, None, False
     for step, action in enumerate(actions):
         drift = max(drift, float(np.abs(env._env.sim.get_state().flatten() - states[step]).max()))
         if not (cfg.drop_noops and is_noop(action, previous)):
-            writer.add_frame({**observation_to_frame(observation), ACTION: action, "task": env.task_description})
+            writer.add_frame(
+                {**observation_to_frame(observation), ACTION: action, "task": env.task_description}
+            )
         previous = action
         observation, _, terminated, _, info = env.step(action)
         if terminated:
@@ -137,7 +149,9 @@ def replay_demo(writer: DatasetWriter, env, demo: h5py.Group, cfg: LiberoReplayC
     return success, drift
 
 
-def replay_file(writer: DatasetWriter, path: Path, episodes: list[SourceEpisode], cfg: LiberoReplayConfig) -> None:
+def replay_file(
+    writer: DatasetWriter, path: Path, episodes: list[SourceEpisode], cfg: LiberoReplayConfig
+) -> None:
     """Replay the pending demos (`episodes`, numbered in `demo_names` order) of one hdf5 file."""
     from lerobot.envs.libero import LiberoEnv
 
@@ -145,8 +159,14 @@ def replay_file(writer: DatasetWriter, path: Path, episodes: list[SourceEpisode]
         data = f["data"]
         suite, suite_name, task_id = find_task(bddl_file_of(data, path))
         # No LIBERO init states and no settling steps: the demo's own first state is the start.
-        env = LiberoEnv(task_suite=suite, task_id=task_id, task_suite_name=suite_name, init_states=False,
-                        num_steps_wait=0, obs_type="pixels_agent_pos")
+        env = LiberoEnv(
+            task_suite=suite,
+            task_id=task_id,
+            task_suite_name=suite_name,
+            init_states=False,
+            num_steps_wait=0,
+            obs_type="pixels_agent_pos",
+        )
         names = demo_names(data)
         try:
             for episode in writer.until_stopped(episodes):
@@ -165,12 +185,23 @@ def demo_count(path: Path, max_demos: int | None) -> int:
 def replay(cfg: LiberoReplayConfig) -> list[GroupSummary]:
     files = cfg.files
     logging.info(f"Replaying the demos of {len(files)} LIBERO hdf5 file(s)")
-    spec = DatasetSpec(repo_id=cfg.dataset.repo_id, root=cfg.dataset.root, fps=FPS,
-                       features=libero_features(cfg.dataset.video), robot_type=ROBOT_TYPE,
-                       use_videos=cfg.dataset.video)
+    spec = DatasetSpec(
+        repo_id=cfg.dataset.repo_id,
+        root=cfg.dataset.root,
+        fps=FPS,
+        features=libero_features(cfg.dataset.video),
+        robot_type=ROBOT_TYPE,
+        use_videos=cfg.dataset.video,
+    )
     writer = DatasetWriter(
-        "lerobot-hyper-libero-replay", spec, flag_settings(cfg), cfg.resume, cfg.keep_failed,
-        title="LIBERO demo replay", nothing_recorded="No replay succeeded ({failed} failed)", group_header="file",
+        "lerobot-hyper-libero-replay",
+        spec,
+        flag_settings(cfg),
+        cfg.resume,
+        cfg.keep_failed,
+        title="LIBERO demo replay",
+        nothing_recorded="No replay succeeded ({failed} failed)",
+        group_header="file",
         failed_what="demos whose replay never succeeded",
     )
     episodes = [SourceEpisode(path.name, k) for path in files for k in range(demo_count(path, cfg.max_demos))]

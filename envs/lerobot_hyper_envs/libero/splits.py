@@ -1,11 +1,12 @@
-"""DeTaCH's LIBERO-90 split (paper Appendix A.6.1, Table 20): 10 held-out tasks for few-shot adaptation, 80 for
-training; and the episodes of a LIBERO-90 LeRobotDataset that belong to either side.
+"""DeTaCH's LIBERO-90 split (paper Appendix A.6.1, Table 20): 10 held-out tasks for few-shot adaptation, 80
+for training; and the episodes of a LIBERO-90 LeRobotDataset that belong to either side.
 
-The paper writes scenes as `KITCHEN1`; LIBERO names them `KITCHEN_SCENE1`. Datasets carry instructions, not task
-ids, and 12 LIBERO-90 instructions name tasks of several scenes (the held-out "open the top drawer of the cabinet"
-among them), so episodes cannot be split by instruction. `split_episodes` reads a dataset whose episodes come in task
-order, a fixed number per task (the unfiltered 90 x 50 layout of yzembodied/libero_90_image, or `lerobot-hyper-libero-
-replay` of LIBERO's 90 files with every demo kept), and checks every episode's instruction against its task.
+The paper writes scenes as `KITCHEN1`; LIBERO names them `KITCHEN_SCENE1`. Datasets carry instructions, not
+task ids, and 12 LIBERO-90 instructions name tasks of several scenes (the held-out "open the top drawer of the
+cabinet" among them), so episodes cannot be split by instruction. `split_episodes` reads a dataset whose
+episodes come in task order, a fixed number per task (the unfiltered 90 x 50 layout of
+yzembodied/libero_90_image, or `lerobot-hyper-libero- replay` of LIBERO's 90 files with every demo kept), and
+checks every episode's instruction against its task.
 
 Example (prints the `--dataset.episodes` and `--env.task_ids` values of a split):
     python -m lerobot_hyper_envs.libero.splits --dataset.repo_id=local/libero90 --dataset.root=data/libero90 \
@@ -60,23 +61,30 @@ def split_task_ids(split: str) -> list[int]:
 
 
 def split_episodes(meta, split: str, episodes_per_task: int = 50) -> list[int]:
-    """Episodes of `split` in a LIBERO-90 dataset (LeRobotDatasetMetadata) ordered by task, `episodes_per_task` each."""
+    """Episodes of `split` in a LIBERO-90 dataset (LeRobotDatasetMetadata) ordered by task,
+    `episodes_per_task` each."""
     tasks = suite_tasks()
     if meta.total_episodes != episodes_per_task * len(tasks):
-        raise ValueError(f"{meta.repo_id} has {meta.total_episodes} episodes; expected {len(tasks)} tasks x "
-                         f"--episodes_per_task={episodes_per_task} in task order.")
+        raise ValueError(
+            f"{meta.repo_id} has {meta.total_episodes} episodes; expected {len(tasks)} tasks x "
+            f"--episodes_per_task={episodes_per_task} in task order."
+        )
     for row in meta.episodes:
         episode = int(row["episode_index"])
         expected = tasks[episode // episodes_per_task].language
         if row["tasks"][0].strip().lower() != expected:
-            raise ValueError(f"{meta.repo_id} episode {episode} is {row['tasks'][0]!r}, expected {expected!r} (task "
-                             f"{episode // episodes_per_task}): its episodes are not in LIBERO-90 task order.")
+            raise ValueError(
+                f"{meta.repo_id} episode {episode} is {row['tasks'][0]!r}, expected {expected!r} (task "
+                f"{episode // episodes_per_task}): its episodes are not in LIBERO-90 task order."
+            )
     chosen = set(split_task_ids(split))
     return [e for e in range(meta.total_episodes) if e // episodes_per_task in chosen]
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description="DeTaCH's LIBERO-90 split as lerobot-train / lerobot-eval flags")
+    parser = argparse.ArgumentParser(
+        description="DeTaCH's LIBERO-90 split as lerobot-train / lerobot-eval flags"
+    )
     parser.add_argument("--dataset.repo_id", dest="repo_id", required=True)
     parser.add_argument("--dataset.root", dest="root", type=Path, default=None)
     parser.add_argument("--split", default="train")
@@ -86,8 +94,14 @@ def main() -> None:
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
     meta = LeRobotDatasetMetadata(args.repo_id, root=args.root)
-    print(json.dumps({"dataset.episodes": split_episodes(meta, args.split, args.episodes_per_task),
-                      "env.task_ids": split_task_ids(args.split)}))
+    print(
+        json.dumps(
+            {
+                "dataset.episodes": split_episodes(meta, args.split, args.episodes_per_task),
+                "env.task_ids": split_task_ids(args.split),
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -1,11 +1,15 @@
-"""`--env.type=maniskill3`: ManiSkill 3 tasks for `lerobot-eval` / `lerobot-train`, with SIMPLER-format observations.
+"""`--env.type=maniskill3`: ManiSkill 3 tasks for `lerobot-eval` / `lerobot-train`, with SIMPLER-format
+observations.
 
-`--env.task` is a comma list of ManiSkill env ids (`PickCube-v1,StackCube-v1`; see `tasks.py`); each is one group of
-`eval_info.json`. `--env.obs_format=bridge|fractal` picks the camera key and state layout of the Bridge or fractal
-LeRobotDatasets (`formats.py`). The type name avoids the substrings "metaworld" and "libero", which LeRobot 0.4/0.5
-route to their own env builders. LeRobot 0.7 builds it through its `envhub` integration (`sim_settings`, see
-`lerobot_hyper_envs.envhub`), LeRobot 0.4.4 through `build_vector_envs` (`lerobot_hyper_envs.make_env_routing`).
-This module imports no ManiSkill: it is imported when an env is built.
+`--env.task` is a comma list of ManiSkill env ids (`PickCube-v1,StackCube-v1`; see `tasks.py`); each is one
+group of
+`eval_info.json`. `--env.obs_format=bridge|fractal` picks the camera key and state layout of the Bridge or
+fractal LeRobotDatasets (`formats.py`). The type name avoids the substrings "metaworld" and "libero", which
+LeRobot 0.4/0.5 route to their own env builders. LeRobot 0.7 builds it through its `envhub` integration
+(`sim_settings`, see
+`lerobot_hyper_envs.envhub`), LeRobot 0.4.4 through `build_vector_envs`
+(`lerobot_hyper_envs.make_env_routing`). This module imports no ManiSkill: it is imported when an env is
+built.
 
 Example:
     lerobot-eval --policy.path=outputs/detach_ms/checkpoints/last/pretrained_model --env.type=maniskill3 \
@@ -36,10 +40,15 @@ FPS = 20
 
 
 def register_gym_env() -> None:
-    """Make `gym.make(GYM_ID, task=..., ...)` build `ManiSkillTaskEnv` (done when a config of this type is built)."""
+    """Make `gym.make(GYM_ID, task=..., ...)` build `ManiSkillTaskEnv` (done when a config of this type is
+    built)."""
     if GYM_ID not in gym.registry:
-        gym.register(id=GYM_ID, entry_point="lerobot_hyper_envs.maniskill.env:ManiSkillTaskEnv",
-                     order_enforce=False, disable_env_checker=True)
+        gym.register(
+            id=GYM_ID,
+            entry_point="lerobot_hyper_envs.maniskill.env:ManiSkillTaskEnv",
+            order_enforce=False,
+            disable_env_checker=True,
+        )
 
 
 @EnvConfig.register_subclass(ENV_TYPE)
@@ -49,10 +58,11 @@ class ManiSkillEnvConfig(EnvHubConfigMixin, EnvConfig):
 
     task: str | None = "PickCube-v1"
     fps: int = FPS
-    # "bridge" (observation.images.image_0, 256x256, euler state) or "fractal" (observation.images.image, 256x320,
-    # quaternion state).
+    # "bridge" (observation.images.image_0, 256x256, euler state) or "fractal" (observation.images.image,
+    # 256x320, quaternion state).
     obs_format: str = "bridge"
-    # Steps before an episode is cut off (default: ManiSkill's own limit for the task, e.g. 50 for PickCube-v1).
+    # Steps before an episode is cut off (default: ManiSkill's own limit for the task, e.g. 50 for
+    # PickCube-v1).
     episode_length: int | None = None
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
@@ -90,8 +100,10 @@ class ManiSkillEnvConfig(EnvHubConfigMixin, EnvConfig):
     @property
     def gym_kwargs(self) -> dict:
         if len(self.tasks) != 1:
-            raise ConfigError(f"--env.task={self.task!r} names {len(self.tasks)} tasks, and gym_kwargs describe one; "
-                              "build them with LeRobot's make_env (what lerobot-eval and lerobot-train do).")
+            raise ConfigError(
+                f"--env.task={self.task!r} names {len(self.tasks)} tasks, and gym_kwargs describe one; "
+                "build them with LeRobot's make_env (what lerobot-eval and lerobot-train do)."
+            )
         return self.env_kwargs(self.tasks[0])
 
     def _env_factory(self, task: str):
@@ -109,10 +121,15 @@ class ManiSkillEnvConfig(EnvHubConfigMixin, EnvConfig):
     ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
         """{task: {0: vector env of `n_envs` copies of that task}}: LeRobot 0.4.4's envs."""
         if use_async_envs and n_envs > 1:
-            raise ConfigError("--eval.use_async_envs=true needs LeRobot >= 0.7: the rollout of this LeRobot reads the "
-                             "task from `env.envs[0]`, which only SyncVectorEnv has.")
+            raise ConfigError(
+                "--eval.use_async_envs=true needs LeRobot >= 0.7: the rollout of this LeRobot reads the "
+                "task from `env.envs[0]`, which only SyncVectorEnv has."
+            )
         return {
-            task: {0: gym.vector.SyncVectorEnv([self._env_factory(task)] * n_envs,
-                                               autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)}
+            task: {
+                0: gym.vector.SyncVectorEnv(
+                    [self._env_factory(task)] * n_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP
+                )
+            }
             for task in self.tasks
         }

@@ -1,8 +1,9 @@
-"""One ManiSkill 3 task as a gym env with LeRobot's observation keys (`pixels`, `agent_pos`) and a task string.
+"""One ManiSkill 3 task as a gym env with LeRobot's observation keys (`pixels`, `agent_pos`) and a task
+string.
 
-ManiSkill runs here on its CPU simulator and CPU renderer with one sub-environment; observations are converted to
-numpy in the layout of `formats.py`. `task_description` and `_max_episode_steps` sit on the env itself because
-LeRobot reads them off each sub-env of a vector env.
+ManiSkill runs here on its CPU simulator and CPU renderer with one sub-environment; observations are converted
+to numpy in the layout of `formats.py`. `task_description` and `_max_episode_steps` sit on the env itself
+because LeRobot reads them off each sub-env of a vector env.
 """
 
 import gymnasium as gym
@@ -16,20 +17,32 @@ CONTROL_MODE = "pd_ee_delta_pose"
 FPS = 20  # ManiSkill's default control frequency for these tasks
 
 
-def make_maniskill_env(task: str, control_mode: str, height: int, width: int, max_episode_steps: int | None = None):
-    """ManiSkill's own env on the CPU simulator and renderer, RGB camera observations at `height` x `width`."""
+def make_maniskill_env(
+    task: str, control_mode: str, height: int, width: int, max_episode_steps: int | None = None
+):
+    """ManiSkill's own env on the CPU simulator and renderer, RGB camera observations at `height` x
+    `width`."""
     import mani_skill.envs  # noqa: F401  registers ManiSkill's tasks with gymnasium
 
     kwargs = {"max_episode_steps": max_episode_steps} if max_episode_steps else {}
-    return gym.make(task, obs_mode="rgb", control_mode=control_mode, sim_backend="cpu", render_backend="cpu",
-                    sensor_configs=dict(width=width, height=height), num_envs=1, **kwargs)
+    return gym.make(
+        task,
+        obs_mode="rgb",
+        control_mode=control_mode,
+        sim_backend="cpu",
+        render_backend="cpu",
+        sensor_configs=dict(width=width, height=height),
+        num_envs=1,
+        **kwargs,
+    )
 
 
 def episode_step_limit(env: gym.Env) -> int:
     """The step limit of an env from `make_maniskill_env`.
 
     Not `env.spec.max_episode_steps`, which is None here: ManiSkill's own TimeLimitWrapper takes the place of
-    gymnasium's TimeLimit and keeps the limit (`max_episode_steps=` or the task's default) as `_max_episode_steps`.
+    gymnasium's TimeLimit and keeps the limit (`max_episode_steps=` or the task's default) as
+    `_max_episode_steps`.
     """
     layer = env
     while layer is not None:
@@ -48,26 +61,37 @@ def first_camera_frame(observation: dict) -> np.ndarray:
 class ManiSkillTaskEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
 
-    def __init__(self, task: str, obs_format: str = "bridge", episode_length: int | None = None,
-                 render_mode: str = "rgb_array"):
+    def __init__(
+        self,
+        task: str,
+        obs_format: str = "bridge",
+        episode_length: int | None = None,
+        render_mode: str = "rgb_array",
+    ):
         self.format = get_format(obs_format)
-        self._env = make_maniskill_env(task, CONTROL_MODE, self.format.height, self.format.width, episode_length)
+        self._env = make_maniskill_env(
+            task, CONTROL_MODE, self.format.height, self.format.width, episode_length
+        )
         self.task = task
         self.task_description = INSTRUCTIONS[task]
         self._max_episode_steps = episode_step_limit(self._env)  # LeRobot's rollout reads it
         self.render_mode = render_mode
         image = spaces.Box(0, 255, (self.format.height, self.format.width, 3), dtype=np.uint8)
-        self.observation_space = spaces.Dict({
-            "pixels": spaces.Dict({self.format.camera: image}),
-            "agent_pos": spaces.Box(-np.inf, np.inf, (STATE_DIM,), dtype=np.float32),
-        })
+        self.observation_space = spaces.Dict(
+            {
+                "pixels": spaces.Dict({self.format.camera: image}),
+                "agent_pos": spaces.Box(-np.inf, np.inf, (STATE_DIM,), dtype=np.float32),
+            }
+        )
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
         self._frame = None
 
     def _observation(self, observation: dict) -> dict:
         self._frame = first_camera_frame(observation)
-        return {"pixels": {self.format.camera: self._frame},
-                "agent_pos": end_effector_state(self._env.unwrapped.agent, self.format)}
+        return {
+            "pixels": {self.format.camera: self._frame},
+            "agent_pos": end_effector_state(self._env.unwrapped.agent, self.format),
+        }
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -75,10 +99,17 @@ class ManiSkillTaskEnv(gym.Env):
         return self._observation(observation), {"is_success": False}
 
     def step(self, action):
-        observation, reward, terminated, truncated, info = self._env.step(np.asarray(action, dtype=np.float32))
+        observation, reward, terminated, truncated, info = self._env.step(
+            np.asarray(action, dtype=np.float32)
+        )
         success = bool(info["success"][0]) if "success" in info else False
-        return (self._observation(observation), float(reward[0]), bool(terminated[0]), bool(truncated[0]),
-                {"is_success": success})
+        return (
+            self._observation(observation),
+            float(reward[0]),
+            bool(terminated[0]),
+            bool(truncated[0]),
+            {"is_success": success},
+        )
 
     def render(self):
         return self._frame

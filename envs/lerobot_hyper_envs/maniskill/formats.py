@@ -2,13 +2,15 @@
 
 - `bridge` (IPEC-COMMUNITY/bridge_orig_lerobot, WidowX): camera `observation.images.image_0` (256x256), an 8-d
   `observation.state` = end-effector x, y, z, roll, pitch, yaw, a zero pad, gripper; a 7-d `action`.
-- `fractal` (IPEC-COMMUNITY/fractal20220817_data_lerobot, Google robot): camera `observation.images.image` (256x320),
+- `fractal` (IPEC-COMMUNITY/fractal20220817_data_lerobot, Google robot): camera `observation.images.image`
+(256x320),
   an 8-d `observation.state` = x, y, z, quaternion x, y, z, w, gripper; a 7-d `action`.
 
-Here the end effector is the robot's TCP in its base frame and the gripper is its opening in [0, 1] (1 = open). The
-action is ManiSkill's `pd_ee_delta_pose` (normalised to [-1, 1]: translation / 0.1 m, XYZ-Euler rotation / 0.1 rad,
-gripper -1 closed .. 1 open), which is the Bridge/fractal layout of end-effector deltas + gripper. Their units are not
-the real robots': a policy trained on the Hub's Bridge data needs SIMPLER's action scaling to act here.
+Here the end effector is the robot's TCP in its base frame and the gripper is its opening in [0, 1] (1 =
+open). The action is ManiSkill's `pd_ee_delta_pose` (normalised to [-1, 1]: translation / 0.1 m, XYZ-Euler
+rotation / 0.1 rad, gripper -1 closed .. 1 open), which is the Bridge/fractal layout of end-effector deltas +
+gripper. Their units are not the real robots': a policy trained on the Hub's Bridge data needs SIMPLER's
+action scaling to act here.
 """
 
 from dataclasses import dataclass
@@ -33,10 +35,12 @@ class ObservationFormat:
 
 
 FORMATS: dict[str, ObservationFormat] = {
-    "bridge": ObservationFormat("image_0", 256, 256, ("x", "y", "z", "roll", "pitch", "yaw", "pad", "gripper"),
-                                "euler"),
-    "fractal": ObservationFormat("image", 256, 320, ("x", "y", "z", "rx", "ry", "rz", "rw", "gripper"),
-                                 "quaternion"),
+    "bridge": ObservationFormat(
+        "image_0", 256, 256, ("x", "y", "z", "roll", "pitch", "yaw", "pad", "gripper"), "euler"
+    ),
+    "fractal": ObservationFormat(
+        "image", 256, 320, ("x", "y", "z", "rx", "ry", "rz", "rw", "gripper"), "quaternion"
+    ),
 }
 STATE_DIM = 8
 ACTION_DIM = 7
@@ -50,13 +54,15 @@ def get_format(name: str) -> ObservationFormat:
 
 
 def end_effector_state(agent, fmt: ObservationFormat) -> np.ndarray:
-    """The 8-d state of `fmt` for a ManiSkill agent (one env): TCP pose in the robot's base frame + gripper opening."""
+    """The 8-d state of `fmt` for a ManiSkill agent (one env): TCP pose in the robot's base frame + gripper
+    opening."""
     from transforms3d.euler import quat2euler
 
     pose = agent.robot.pose.inv() * agent.tcp.pose
     position = pose.p[0].cpu().numpy()
-    # ManiSkill quaternions are (w, x, y, z). float64: transforms3d 0.4.2 converts with np.array(..., dtype=float64,
-    # copy=False), which NumPy 2 refuses ("Unable to avoid copy") for the float32 quaternions ManiSkill returns.
+    # ManiSkill quaternions are (w, x, y, z). float64: transforms3d 0.4.2 converts with np.array(...,
+    # dtype=float64, copy=False), which NumPy 2 refuses ("Unable to avoid copy") for the float32 quaternions
+    # ManiSkill returns.
     w, x, y, z = pose.q[0].cpu().numpy().astype(np.float64)
     if fmt.orientation == "euler":
         orientation = np.array([*quat2euler((w, x, y, z), "sxyz"), 0.0])

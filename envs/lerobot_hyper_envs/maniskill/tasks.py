@@ -1,8 +1,8 @@
-"""ManiSkill 3 tasks this plugin knows: their language instructions and, where ManiSkill has one, the motion-planning
-solution the recorder uses.
+"""ManiSkill 3 tasks this plugin knows: their language instructions and, where ManiSkill has one, the
+motion-planning solution the recorder uses.
 
-The tabletop tasks' assets ship in the `mani-skill` wheel. The SIMPLER Bridge scenes (WidowX digital twins) download
-their assets at run time (`bridge_v2_real2sim`, the widowx250s robot); where those assets are present
+The tabletop tasks' assets ship in the `mani-skill` wheel. The SIMPLER Bridge scenes (WidowX digital twins)
+download their assets at run time (`bridge_v2_real2sim`, the widowx250s robot); where those assets are present
 (`MS_ASSET_DIR`), the same plugin runs them, and their instructions are SIMPLER's.
 """
 
@@ -22,7 +22,8 @@ INSTRUCTIONS: dict[str, str] = {
     "PutEggplantInBasketScene-v1": "put eggplant into yellow basket",
 }
 
-# ManiSkill's own motion-planning solutions (mani_skill.examples.motionplanning.panda.solutions.<module>.solve).
+# ManiSkill's own motion-planning solutions
+# (mani_skill.examples.motionplanning.panda.solutions.<module>.solve).
 SOLUTIONS: dict[str, str] = {
     "PickCube-v1": "pick_cube",
     "PushCube-v1": "push_cube",
@@ -39,7 +40,8 @@ def resolve_tasks(spec: str) -> list[str]:
     unknown = [task for task in tasks if task not in INSTRUCTIONS]
     if not tasks or unknown:
         raise ConfigError(
-            f"--env.task={spec!r} must be a comma list of ManiSkill env ids with a language instruction; unknown: "
+            f"--env.task={spec!r} must be a comma list of ManiSkill env ids with a language instruction; "
+            "unknown: "
             f"{unknown}. Known: {', '.join(INSTRUCTIONS)}."
         )
     return tasks

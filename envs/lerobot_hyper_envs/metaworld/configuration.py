@@ -2,14 +2,16 @@
 
 `--env.task` is a comma list of task names (`reach-v3,push-v3`) and/or split names (MT10, MT50, ML10_train,
 ML10_test, ML45_train, ML45_test, easy, medium, hard, very_hard; see `splits.py`). Each item is one group of
-`eval_info.json` (`per_group`), with one vector env per task in it (`per_task`: `task_group`, `task_id` = index of
-the task in its group). The type name avoids the substrings "metaworld" and "libero": LeRobot 0.4/0.5 route any
-type containing them to their own env builders.
+`eval_info.json` (`per_group`), with one vector env per task in it (`per_task`: `task_group`, `task_id` =
+index of the task in its group). The type name avoids the substrings "metaworld" and "libero": LeRobot 0.4/0.5
+route any type containing them to their own env builders.
 
 LeRobot 0.7 builds it through its `envhub` integration (`sim_settings`, see `lerobot_hyper_envs.envhub`); on
-LeRobot 0.4.4, building this config makes `make_env` call `build_vector_envs` (`lerobot_hyper_envs.make_env_routing`).
-Either way one `lerobot-eval` or `lerobot-train` run reports every task. In your own code, call
-`lerobot_hyper_envs.register_env_types()` (importing `lerobot_policy_hyper` does) and build the envs with LeRobot's
+LeRobot 0.4.4, building this config makes `make_env` call `build_vector_envs`
+(`lerobot_hyper_envs.make_env_routing`). Either way one `lerobot-eval` or `lerobot-train` run reports every
+task. In your own code, call
+`lerobot_hyper_envs.register_env_types()` (importing `lerobot_policy_hyper` does) and build the envs with
+LeRobot's
 `lerobot.envs.factory.make_env(cfg, n_envs)`.
 
 Example:
@@ -47,14 +49,17 @@ PARAPHRASE_SET = "metaworld"
 
 
 def default_render_size(observation_size: int) -> int:
-    """Twice the policy's resolution, at least 256: on software OpenGL a Meta-World frame costs about the same up to
-    256 px (drawing the meshes dominates), and from there the resized frame is within 1/255 mean absolute error of
-    LeRobot's 480x480 frame resized alike (tests/test_metaworld_env.py, tests/test_record_metaworld.py)."""
+    """Twice the policy's resolution, at least 256: on software OpenGL a Meta-World frame costs about the same
+    up to 256 px (drawing the meshes dominates), and from there the resized frame is within 1/255 mean
+    absolute error of LeRobot's 480x480 frame resized alike (tests/test_metaworld_env.py,
+    tests/test_record_metaworld.py).
+    """
     return max(2 * observation_size, 256)
 
 
 def register_gym_env() -> None:
-    """Make `gym.make(GYM_ID, task=..., ...)` build `MetaworldTaskEnv` (done when a config of this type is built)."""
+    """Make `gym.make(GYM_ID, task=..., ...)` build `MetaworldTaskEnv` (done when a config of this type is
+    built)."""
     if GYM_ID not in gym.registry:
         # No wrappers: LeRobot reads `task_description` and `_max_episode_steps` off each sub-env directly.
         gym.register(
@@ -76,17 +81,19 @@ class MetaworldMultitaskEnvConfig(EnvHubConfigMixin, EnvConfig):
     # "pixels_agent_pos": `observation.image` + 4-d `observation.state` (what `lerobot-hyper-record` stores);
     # "pixels": the image only; "agent_pos": the state only, and nothing is rendered.
     obs_type: str = "pixels_agent_pos"
-    # Also observe Meta-World's 39-d observation as `observation.environment_state` (the recorder's --full_state).
+    # Also observe Meta-World's 39-d observation as `observation.environment_state` (the recorder's
+    # --full_state).
     full_state: bool = False
     # Side of the square `observation.image`: the policy's resolution.
     observation_size: int = 128
     # Side of the rendered frame, resized to `observation_size` with `resize_uint8_hwc` as the recorder does.
-    # Default max(2 * observation_size, 256) (`default_render_size`): close to LeRobot's 480 -> observation_size
-    # frames at a fraction of the cost.
-    # observation_size renders directly (fastest, aliased edges); 480 with offsamples=4 and shadowsize=4096 gives
-    # the recorder's frames exactly.
+    # Default max(2 * observation_size, 256) (`default_render_size`): close to LeRobot's 480 ->
+    # observation_size frames at a fraction of the cost.
+    # observation_size renders directly (fastest, aliased edges); 480 with offsamples=4 and shadowsize=4096
+    # gives the recorder's frames exactly.
     render_size: int | None = None
-    # MuJoCo render quality. LeRobot's (and the recorder's) env uses Meta-World's 4 and 4096; these are cheaper.
+    # MuJoCo render quality. LeRobot's (and the recorder's) env uses Meta-World's 4 and 4096; these are
+    # cheaper.
     offsamples: int = 0
     shadowsize: int = 1024
     # Steps before an episode is cut off (LeRobot's Meta-World env: 500).
@@ -121,7 +128,8 @@ class MetaworldMultitaskEnvConfig(EnvHubConfigMixin, EnvConfig):
             self.render_size = default_render_size(self.observation_size)
         if self.render_size < self.observation_size:
             raise ConfigError(
-                f"--env.render_size={self.render_size} must be >= --env.observation_size={self.observation_size}."
+                f"--env.render_size={self.render_size} must be >= "
+                f"--env.observation_size={self.observation_size}."
             )
         if self.episode_length < 1:
             raise ConfigError(f"--env.episode_length must be positive, got {self.episode_length}.")
@@ -200,7 +208,8 @@ class MetaworldMultitaskEnvConfig(EnvHubConfigMixin, EnvConfig):
     def build_vector_envs(
         self, n_envs: int, use_async_envs: bool = False
     ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
-        """{group: {task index in the group: vector env of `n_envs` copies of that task}}: LeRobot 0.4.4's envs."""
+        """{group: {task index in the group: vector env of `n_envs` copies of that task}}: LeRobot 0.4.4's
+        envs."""
         with requires_extra(EXTRA, f"--env.type={ENV_TYPE}"):
             from .env import make_vector_env
 

@@ -1,30 +1,35 @@
-"""A Meta-World v3 task as a gym env that renders at the policy's resolution, and the vector envs LeRobot evaluates.
+"""A Meta-World v3 task as a gym env that renders at the policy's resolution, and the vector envs LeRobot
+evaluates.
 
 `MetaworldTaskEnv` is LeRobot's Meta-World env (`MetaworldEnv` of `lerobot.envs.metaworld` on LeRobot 0.4.4,
 `lerobot.sim.integrations.metaworld` on 0.7) made cheap to evaluate:
 the same simulator, camera (corner2 with LeRobot's pose patch, flipped upright), action and observation keys
-(`pixels`, `agent_pos`), task strings, step limit, termination at success and `info["final_info"]["is_success"]`,
-with these differences:
+(`pixels`, `agent_pos`), task strings, step limit, termination at success and
+`info["final_info"]["is_success"]`, with these differences:
 
 - it renders `render_size` frames (default: `default_render_size(observation_size)`) instead of 480x480,
-  with MuJoCo's multisampling off and a 1024 shadow map instead of 4096, and resizes them to `observation_size`
-  with `resize_uint8_hwc`, as the demo recorder resizes LeRobot's frames (`render_size=480` is the recorder's
-  pipeline; `render_size=observation_size` renders directly, fastest but with aliased edges);
+  with MuJoCo's multisampling off and a 1024 shadow map instead of 4096, and resizes them to
+  `observation_size` with `resize_uint8_hwc`, as the demo recorder resizes LeRobot's frames (`render_size=480`
+  is the recorder's pipeline; `render_size=observation_size` renders directly, fastest but with aliased
+  edges);
 - `obs_type="agent_pos"` skips rendering for policies without cameras, and `full_state=True` adds Meta-World's
   39-d observation as `environment_state` (what the recorder's `--full_state=true` stores);
-- `success_ends_episode=False` keeps simulating after success until the step limit (`info["is_success"]` at every
+- `success_ends_episode=False` keeps simulating after success until the step limit (`info["is_success"]` at
+every
   step, `final_info` at the limit): for RL on Meta-World's dense reward and for recording post-success states;
 - `instruction_type="unseen_paraphrase"` replaces `task_description` by one of the task's held-out paraphrases
   (`paraphrases.json`), chosen from each episode's seed: the episode seeded s gets paraphrase s mod n. The
   seed, not the sub-env's index, so that any n consecutive episodes cover all n paraphrases whatever the
   batch size (`lerobot-eval` seeds episode i of every task with `--seed` + i), and LeRobot >= 0.7, which
   builds every sub-env alike, chooses the same;
-- object and goal positions are drawn from `reset(seed)`, as LeRobot >= 0.6 does, not from NumPy's global RNG as
+- object and goal positions are drawn from `reset(seed)`, as LeRobot >= 0.6 does, not from NumPy's global RNG
+as
   LeRobot 0.4.4 does, so an episode depends on its seed only, in any process;
 - in LeRobot 0.4.4's vector envs (`replay_after_end=True`), once an episode ends the env replays its last
-  transition until the next rollout starts: LeRobot steps every sub-env until the slowest one finishes and ignores
-  what follows an episode's end, so simulating and rendering it would be wasted. LeRobot 0.7's vector envs never
-  step a finished env and reset only to start an episode, and build it with `replay_after_end=False`.
+  transition until the next rollout starts: LeRobot steps every sub-env until the slowest one finishes and
+  ignores what follows an episode's end, so simulating and rendering it would be wasted. LeRobot 0.7's vector
+  envs never step a finished env and reset only to start an episode, and build it with
+  `replay_after_end=False`.
 """
 
 import multiprocessing
@@ -69,10 +74,11 @@ AUTORESET_MODE = gym.vector.AutoresetMode.NEXT_STEP
 
 
 def make_metaworld_env(task: str, render_size: int, offsamples: int, shadowsize: int, episode_length: int):
-    """Meta-World's env for `task` as LeRobot configures it (goal in the observation), positions drawn at reset.
+    """Meta-World's env for `task` as LeRobot configures it (goal in the observation), positions drawn at
+    reset.
 
-    LeRobot builds a `metaworld.MT1` benchmark (sampling 50 goals in a second env, about 2 s) and unfreezes the
-    randomisation right after; a task without a fixed goal gives the same env without that cost.
+    LeRobot builds a `metaworld.MT1` benchmark (sampling 50 goals in a second env, about 2 s) and unfreezes
+    the randomisation right after; a task without a fixed goal gives the same env without that cost.
     """
     env_cls = ALL_V3_ENVIRONMENTS[task]
     env = env_cls(render_mode="rgb_array", camera_name=CAMERA, width=render_size, height=render_size)
@@ -91,8 +97,10 @@ def make_metaworld_env(task: str, render_size: int, offsamples: int, shadowsize:
 
 
 def resize_single_threaded(frame: np.ndarray, size: int) -> np.ndarray:
-    """`resize_uint8_hwc` on one torch thread: on a busy machine, torch's second intra-op thread waits for a free
-    core at every op of this tiny workload (measured 2 ms on one thread, 17-120 ms on two, 2-core machine)."""
+    """`resize_uint8_hwc` on one torch thread: on a busy machine, torch's second intra-op thread waits for a
+    free core at every op of this tiny workload (measured 2 ms on one thread, 17-120 ms on two, 2-core
+    machine).
+    """
     num_threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -102,7 +110,8 @@ def resize_single_threaded(frame: np.ndarray, size: int) -> np.ndarray:
 
 
 class MetaworldTaskEnv(gym.Env):
-    """One Meta-World v3 task with LeRobot's observation keys, rendered at `observation_size` (see module doc)."""
+    """One Meta-World v3 task with LeRobot's observation keys, rendered at `observation_size` (see module
+    doc)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
     render_mode = "rgb_array"
@@ -124,7 +133,9 @@ class MetaworldTaskEnv(gym.Env):
     ):
         super().__init__()
         if task not in TASK_DESCRIPTIONS:
-            raise ValueError(f"task={task!r} is not a Meta-World v3 task; expected one of {sorted(TASK_DESCRIPTIONS)}.")
+            raise ValueError(
+                f"task={task!r} is not a Meta-World v3 task; expected one of {sorted(TASK_DESCRIPTIONS)}."
+            )
         if obs_type not in OBS_TYPES:
             raise ValueError(f"obs_type={obs_type!r}: expected one of {OBS_TYPES}.")
         if instruction_type not in INSTRUCTION_TYPES:
@@ -168,9 +179,11 @@ class MetaworldTaskEnv(gym.Env):
         self.action_space = spaces.Box(-1, 1, (ACTION_DIM,), dtype=np.float32)
 
     def render(self) -> np.ndarray:
-        """The current camera frame at `observation_size` (what the policy sees), for eval videos. A state-only env
-        (`obs_type="agent_pos"`) renders nothing unless `render_videos`: LeRobot's evaluation records videos of 10
-        episodes per task, and on software OpenGL their frames would cost more than the simulation itself."""
+        """The current camera frame at `observation_size` (what the policy sees), for eval videos. A
+        state-only env (`obs_type="agent_pos"`) renders nothing unless `render_videos`: LeRobot's evaluation
+        records videos of 10 episodes per task, and on software OpenGL their frames would cost more than the
+        simulation itself.
+        """
         if not self.render_videos:
             return np.zeros((BLANK_FRAME_SIZE, BLANK_FRAME_SIZE, 3), dtype=np.uint8)
         return self._camera_frame()
@@ -180,12 +193,13 @@ class MetaworldTaskEnv(gym.Env):
         if self._frame is None:
             viewer = self._env.mujoco_renderer.viewer
             if viewer is None:
-                # Meta-World's scenes have no reflective surface: MuJoCo's reflection pass draws nothing visible
-                # (frames are bit-identical without it) and costs about 15 % of a frame on software OpenGL.
+                # Meta-World's scenes have no reflective surface: MuJoCo's reflection pass draws nothing
+                # visible (frames are bit-identical without it) and costs about 15 % of a frame on software
+                # OpenGL.
                 viewer = self._env.mujoco_renderer._get_viewer("rgb_array")  # gymnasium makes it lazily
                 viewer.scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-            # Each env owns a GL context and MuJoCo draws into the current one: with several envs in one process
-            # (sub-envs, tasks), another env's context may be current.
+            # Each env owns a GL context and MuJoCo draws into the current one: with several envs in one
+            # process (sub-envs, tasks), another env's context may be current.
             viewer.make_context_current()
             frame = np.flip(self._env.render(), (0, 1))
             if self.render_size != self.observation_size:
@@ -247,7 +261,8 @@ class MetaworldTaskEnv(gym.Env):
 
 
 class _StartsRolloutOnReset:
-    """Marks every explicit reset as the start of a rollout (LeRobot 0.4.4's rollout does not say so itself)."""
+    """Marks every explicit reset as the start of a rollout (LeRobot 0.4.4's rollout does not say so
+    itself)."""
 
     def reset(self, *, seed=None, options=None):
         return super().reset(seed=seed, options={**(options or {}), NEW_ROLLOUT_OPTION: True})
@@ -262,7 +277,8 @@ class MetaworldAsyncVectorEnv(_StartsRolloutOnReset, gym.vector.AsyncVectorEnv):
 
 
 class SubEnvInfo:
-    """The static attributes of a worker's env, readable in the parent: LeRobot < 0.6 looks for `task_description`
+    """The static attributes of a worker's env, readable in the parent: LeRobot < 0.6 looks for
+    `task_description`
     on `env.envs[0]` before it calls it on the sub-envs, an attribute only SyncVectorEnv has."""
 
     def __init__(self, env: MetaworldTaskEnv):
@@ -277,12 +293,12 @@ _STARTED_BY_THREAD: dict[int, "LazyAsyncVectorEnv"] = {}
 class LazyAsyncVectorEnv(MetaworldAsyncVectorEnv):
     """A `MetaworldAsyncVectorEnv` (one worker process per sub-env) whose workers start at its first use.
 
-    LeRobot builds every task's vector env before it evaluates the first one, and closes them all only at the end:
-    started right away, or kept alive once used, ML45 would hold 50 x n_envs worker processes (about 0.8 GB each).
-    So workers start at first use, and when a thread starts one task's workers it stops those it used for its
-    previous task: LeRobot's evaluation (sequential, or one task at a time per thread with
-    --eval.max_parallel_tasks) never returns to a task before its next evaluation round, which restarts them. It
-    is an AsyncVectorEnv so that LeRobot's rollout renders videos through `call("render")`.
+    LeRobot builds every task's vector env before it evaluates the first one, and closes them all only at the
+    end: started right away, or kept alive once used, ML45 would hold 50 x n_envs worker processes (about 0.8
+    GB each). So workers start at first use, and when a thread starts one task's workers it stops those it
+    used for its previous task: LeRobot's evaluation (sequential, or one task at a time per thread with
+    --eval.max_parallel_tasks) never returns to a task before its next evaluation round, which restarts them.
+    It is an AsyncVectorEnv so that LeRobot's rollout renders videos through `call("render")`.
     """
 
     def __init__(self, env_fns):
@@ -308,10 +324,13 @@ class LazyAsyncVectorEnv(MetaworldAsyncVectorEnv):
             if previous is not None and previous is not self:
                 previous.close_extras()
             _STARTED_BY_THREAD[thread] = self
-            # forkserver: workers must not inherit the parent's torch threads or GL contexts. They fork from a server
-            # that has imported this module once, instead of each importing torch, LeRobot and MuJoCo (~30 s here).
+            # forkserver: workers must not inherit the parent's torch threads or GL contexts. They fork from a
+            # server that has imported this module once, instead of each importing torch, LeRobot and MuJoCo
+            # (~30 s here).
             multiprocessing.set_forkserver_preload([__name__])
-            self._workers = MetaworldAsyncVectorEnv(self.env_fns, context="forkserver", autoreset_mode=AUTORESET_MODE)
+            self._workers = MetaworldAsyncVectorEnv(
+                self.env_fns, context="forkserver", autoreset_mode=AUTORESET_MODE
+            )
         return self._workers
 
     def reset(self, *, seed=None, options=None):

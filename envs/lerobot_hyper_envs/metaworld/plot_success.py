@@ -1,11 +1,12 @@
 """Plot the success rate of every task in a `lerobot-eval` `eval_info.json` of Meta-World tasks.
 
-Works for `--env.type=mw_multitask` and LeRobot's `--env.type=metaworld`: both name each `per_task` entry by its
-group (an item of `--env.task`: a split or a task) and its index in that group, which this resolves to the task.
-Prints the table it plots.
+Works for `--env.type=mw_multitask` and LeRobot's `--env.type=metaworld`: both name each `per_task` entry by
+its group (an item of `--env.task`: a split or a task) and its index in that group, which this resolves to the
+task. Prints the table it plots.
 
 Example:
-    lerobot-hyper-plot-success --eval_info=outputs/eval/eval_info.json   # writes outputs/eval/success_per_task.png
+    lerobot-hyper-plot-success --eval_info=outputs/eval/eval_info.json   # writes
+    outputs/eval/success_per_task.png
 """
 
 from dataclasses import dataclass
@@ -32,8 +33,10 @@ class PlotSuccessConfig:
     def __post_init__(self):
         self.eval_info = Path(self.eval_info)
         if not self.eval_info.is_file():
-            raise ConfigPathError(f"--eval_info={self.eval_info} is not a file: expected the eval_info.json that "
-                                  "lerobot-eval writes into its --output_dir.")
+            raise ConfigPathError(
+                f"--eval_info={self.eval_info} is not a file: expected the eval_info.json that "
+                "lerobot-eval writes into its --output_dir."
+            )
         if self.output is None:
             self.output = self.eval_info.with_name("success_per_task.png")
 
@@ -52,17 +55,25 @@ def plot_success(outcomes: list[TaskOutcome], output: Path) -> None:
     groups = group_success(outcomes)
     colors = {group: plt.cm.tab10(i % 10) for i, group in enumerate(groups)}
     tasks = [task_name(o) for o in outcomes]
-    labels = [task if task == o.group else f"{task} ({o.group})" for task, o in zip(tasks, outcomes, strict=True)]
+    labels = [
+        task if task == o.group else f"{task} ({o.group})" for task, o in zip(tasks, outcomes, strict=True)
+    ]
     figure, axes = plt.subplots(figsize=(8, 1.5 + 0.3 * len(outcomes)))
-    axes.barh(range(len(outcomes)), [o.success_rate for o in outcomes], color=[colors[o.group] for o in outcomes])
+    axes.barh(
+        range(len(outcomes)), [o.success_rate for o in outcomes], color=[colors[o.group] for o in outcomes]
+    )
     axes.set_yticks(range(len(outcomes)), labels)
     axes.invert_yaxis()  # first task on top
     axes.set_xlim(0, 100)
     axes.set_xlabel("success (%)")
     if len(groups) > 1 and any(task != o.group for task, o in zip(tasks, outcomes, strict=True)):
         handles = [plt.Rectangle((0, 0), 1, 1, color=colors[g]) for g in groups]
-        axes.legend(handles, [f"{g}: {rate:.0f}%" for g, rate in groups.items()], loc="upper left",
-                    bbox_to_anchor=(1.01, 1))
+        axes.legend(
+            handles,
+            [f"{g}: {rate:.0f}%" for g, rate in groups.items()],
+            loc="upper left",
+            bbox_to_anchor=(1.01, 1),
+        )
     episodes = sum(len(o.successes) for o in outcomes)
     axes.set_title(f"Success per task: {overall_success_rate(outcomes):.1f}% overall, {episodes} episodes")
     figure.tight_layout()

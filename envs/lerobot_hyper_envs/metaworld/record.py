@@ -1,19 +1,24 @@
-"""Record Meta-World scripted-expert demos as a LeRobotDataset v3.0 that matches Meta-World evaluation in LeRobot.
+"""Record Meta-World scripted-expert demos as a LeRobotDataset v3.0 that matches Meta-World evaluation in
+LeRobot.
 
-Frames come from `MetaworldTaskEnv`, the env behind `--env.type=mw_multitask`: LeRobot's Meta-World camera (corner2
-with LeRobot's pose patch, flipped upright), action and observation keys, task strings and step limit. The camera
-is rendered once, at `--render_size` (by default the size mw_multitask renders at, `default_render_size`), and
-resized to `--image_size` with `lerobot_hyper.images.resize_uint8_hwc`, the function the policies apply to evaluation
-frames;
-`--render_size=480 --offsamples=4 --shadowsize=4096` renders LeRobot's own 480x480 frames instead (much slower).
-`--obs_type=agent_pos` records no camera and renders nothing: `observation.state` (and, with `--full_state=true`,
+Frames come from `MetaworldTaskEnv`, the env behind `--env.type=mw_multitask`: LeRobot's Meta-World camera
+(corner2 with LeRobot's pose patch, flipped upright), action and observation keys, task strings and step
+limit. The camera is rendered once, at `--render_size` (by default the size mw_multitask renders at,
+`default_render_size`), and resized to `--image_size` with `lerobot_hyper.images.resize_uint8_hwc`, the
+function the policies apply to evaluation frames;
+`--render_size=480 --offsamples=4 --shadowsize=4096` renders LeRobot's own 480x480 frames instead (much
+slower).
+`--obs_type=agent_pos` records no camera and renders nothing: `observation.state` (and, with
+`--full_state=true`,
 `observation.environment_state`) only. Actions come from Meta-World's scripted expert (`metaworld.policies`),
-clipped to [-1, 1] as executed. An episode ends at success, or `--post_success_steps` steps after it (the expert
-acting on): the post-success states of Gen-HypRL's behaviour embedding, as `lerobot-hyper-zoo` records its rollouts.
+clipped to [-1, 1] as executed. An episode ends at success, or `--post_success_steps` steps after it (the
+expert acting on): the post-success states of Gen-HypRL's behaviour embedding, as `lerobot-hyper-zoo` records
+its rollouts.
 
-Seeds: episode k of task t resets with `seed + SEED_STRIDE * MT50.index(t) + k`, which draws its object and goal
-positions, so no two tasks share a seed and a task's demos do not depend on which other tasks are recorded in the
-same run. `--num_workers=N` records N episodes at a time in worker processes; the dataset is the same.
+Seeds: episode k of task t resets with `seed + SEED_STRIDE * MT50.index(t) + k`, which draws its object and
+goal positions, so no two tasks share a seed and a task's demos do not depend on which other tasks are
+recorded in the same run. `--num_workers=N` records N episodes at a time in worker processes; the dataset is
+the same.
 
 The dataset is written to `<root>.partial` and moved to `--dataset.root` when complete; an interrupted run
 (SIGINT, SIGTERM) keeps its finished episodes there and `--resume=true` continues it
@@ -69,7 +74,9 @@ from lerobot_hyper_envs.metaworld.splits import MT50, resolve_tasks
 
 ROBOT_TYPE = "sawyer"
 SEED_STRIDE = 10_000  # seeds reserved per task: caps --episodes_per_task
-RECORDABLE_OBS_TYPES = tuple(t for t in OBS_TYPES if t.endswith("agent_pos"))  # the expert's state is always stored
+RECORDABLE_OBS_TYPES = tuple(
+    t for t in OBS_TYPES if t.endswith("agent_pos")
+)  # the expert's state is always stored
 
 
 @dataclass
@@ -85,20 +92,22 @@ class MetaworldRecordConfig:
     # The dataset written; its repo id defaults to `local/metaworld_<tasks>`. `--dataset.video=true` stores
     # `observation.image` as an MP4 video feature instead of PNG images inside the parquet files.
     dataset: OutputDatasetConfig = field(default_factory=OutputDatasetConfig)
-    # Expert episodes run per task. Failed ones are dropped unless `keep_failed`, so a task may end up with fewer.
+    # Expert episodes run per task. Failed ones are dropped unless `keep_failed`, so a task may end up with
+    # fewer.
     episodes_per_task: int = 10
     # Continue the interrupted run of these flags from `<root>.partial`, skipping its finished episodes.
     resume: bool = False
     # Base seed; see the module docstring for the per-episode scheme.
     seed: int = 0
-    # "pixels_agent_pos": `observation.image` + 4-d `observation.state`; "agent_pos": no camera, nothing rendered.
-    # The names of mw_multitask's --env.obs_type, which evaluates policies trained on either.
+    # "pixels_agent_pos": `observation.image` + 4-d `observation.state`; "agent_pos": no camera, nothing
+    # rendered. The names of mw_multitask's --env.obs_type, which evaluates policies trained on either.
     obs_type: str = "pixels_agent_pos"
     # Side of the square `observation.image` (mw_multitask's --env.observation_size).
     image_size: int = 128
     # Side of the rendered frame, resized to `image_size`; default max(2 * image_size, 256), as mw_multitask.
     render_size: int | None = None
-    # MuJoCo render quality, as mw_multitask's --env.offsamples / --env.shadowsize (LeRobot's env: 4 and 4096).
+    # MuJoCo render quality, as mw_multitask's --env.offsamples / --env.shadowsize (LeRobot's env: 4 and
+    # 4096).
     offsamples: int = 0
     shadowsize: int = 1024
     # Also store the raw 39-d Meta-World observation as `observation.environment_state`.
@@ -118,7 +127,9 @@ class MetaworldRecordConfig:
                 f"--episodes_per_task must be in [1, {SEED_STRIDE}], got {self.episodes_per_task}."
             )
         if self.obs_type not in RECORDABLE_OBS_TYPES:
-            raise ConfigError(f"--obs_type={self.obs_type!r}: expected one of {', '.join(RECORDABLE_OBS_TYPES)}.")
+            raise ConfigError(
+                f"--obs_type={self.obs_type!r}: expected one of {', '.join(RECORDABLE_OBS_TYPES)}."
+            )
         if self.image_size < 1:
             raise ConfigError(f"--image_size must be positive, got {self.image_size}.")
         if self.render_size is None:
@@ -140,9 +151,15 @@ class MetaworldRecordConfig:
     def env_kwargs(self, task: str) -> dict:
         """`MetaworldTaskEnv` arguments: the env always observes the 39-d state, which the expert acts on."""
         return {
-            "task": task, "obs_type": self.obs_type, "full_state": True, "observation_size": self.image_size,
-            "render_size": self.render_size, "offsamples": self.offsamples, "shadowsize": self.shadowsize,
-            "episode_length": EPISODE_LENGTH, "success_ends_episode": self.post_success_steps == 0,
+            "task": task,
+            "obs_type": self.obs_type,
+            "full_state": True,
+            "observation_size": self.image_size,
+            "render_size": self.render_size,
+            "offsamples": self.offsamples,
+            "shadowsize": self.shadowsize,
+            "episode_length": EPISODE_LENGTH,
+            "success_ends_episode": self.post_success_steps == 0,
         }
 
 
@@ -176,7 +193,9 @@ def make_frame(observation: dict, action: np.ndarray, task: str, cfg: MetaworldR
     return frame
 
 
-def run_expert_episode(env: MetaworldTaskEnv, seed: int, cfg: MetaworldRecordConfig) -> tuple[bool, list[dict]]:
+def run_expert_episode(
+    env: MetaworldTaskEnv, seed: int, cfg: MetaworldRecordConfig
+) -> tuple[bool, list[dict]]:
     """Run the expert for one episode from `reset(seed)`. Returns (success, frames)."""
     observation, _ = env.reset(seed=seed, options={NEW_ROLLOUT_OPTION: True})
     frames = []
@@ -188,7 +207,8 @@ def run_expert_episode(env: MetaworldTaskEnv, seed: int, cfg: MetaworldRecordCon
         steps_after_success += success
         observation, _, terminated, truncated, info = env.step(action)
         success |= info["is_success"]
-        # The env terminates on success (unless post-success steps are recorded) and truncates at its step limit.
+        # The env terminates on success (unless post-success steps are recorded) and truncates at its step
+        # limit.
         if terminated or truncated or (success and steps_after_success >= cfg.post_success_steps):
             return success, frames
     return success, frames
@@ -218,10 +238,11 @@ def _worker_init() -> None:
 
 
 def _parallel_worker_init() -> None:
-    # Each worker renders on one core: Mesa's software rasteriser would otherwise start a thread per core in every
-    # worker (read when the worker's GL context is created, at its first frame).
+    # Each worker renders on one core: Mesa's software rasteriser would otherwise start a thread per core in
+    # every worker (read when the worker's GL context is created, at its first frame).
     os.environ["LP_NUM_THREADS"] = "1"
-    # Ctrl-C reaches the whole process group: the main process alone decides to stop (after the current episode).
+    # Ctrl-C reaches the whole process group: the main process alone decides to stop (after the current
+    # episode).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _worker_init()
 
@@ -248,18 +269,30 @@ def expert_episodes(jobs: list[tuple[str, int, MetaworldRecordConfig]], num_work
 @parser.wrap()
 def record(cfg: MetaworldRecordConfig) -> list[GroupSummary]:
     tasks = resolve_tasks(cfg.env.task)
-    spec = DatasetSpec(repo_id=cfg.dataset.repo_id, root=cfg.dataset.root, fps=FPS, features=dataset_features(cfg),
-                       robot_type=ROBOT_TYPE, use_videos=cfg.dataset.video and cfg.with_camera)
+    spec = DatasetSpec(
+        repo_id=cfg.dataset.repo_id,
+        root=cfg.dataset.root,
+        fps=FPS,
+        features=dataset_features(cfg),
+        robot_type=ROBOT_TYPE,
+        use_videos=cfg.dataset.video and cfg.with_camera,
+    )
     writer = DatasetWriter(
-        "lerobot-hyper-record", spec, flag_settings(cfg), cfg.resume, cfg.keep_failed,
-        title="Meta-World expert demos", nothing_recorded="The expert failed all {failed} episode(s) (check "
-        "--max_episode_steps)",
+        "lerobot-hyper-record",
+        spec,
+        flag_settings(cfg),
+        cfg.resume,
+        cfg.keep_failed,
+        title="Meta-World expert demos",
+        nothing_recorded="The expert failed all {failed} episode(s) (check --max_episode_steps)",
     )
     episodes = [SourceEpisode(task, k) for task in tasks for k in range(cfg.episodes_per_task)]
     with writer:
         pending = writer.pending(episodes)
-        logging.info(f"Recording {len(pending)} of {len(episodes)} expert episode(s) ({cfg.episodes_per_task} per "
-                     f"task, {len(tasks)} task(s))")
+        logging.info(
+            f"Recording {len(pending)} of {len(episodes)} expert episode(s) ({cfg.episodes_per_task} per "
+            f"task, {len(tasks)} task(s))"
+        )
         jobs = [(e.group, episode_seed(cfg.seed, e.group, e.index), cfg) for e in pending]
         progress = tqdm(total=len(pending), desc="expert episodes", unit="episode")
         with progress, closing(expert_episodes(jobs, cfg.num_workers)) as results:

@@ -1,8 +1,9 @@
 """Named Meta-World v3 task splits, LeRobot's Meta-World task tables, and the resolver of `--env.task` values.
 
-The benchmark splits (MT10, MT50, ML10 and ML45 train/test) come from the installed `metaworld` package's static
-env dicts, so they follow whatever that release defines; building the benchmark objects (`metaworld.MT10()`, ...)
-would instantiate every environment and is much slower. LeRobot's difficulty groups (`easy`, `medium`, `hard`,
+The benchmark splits (MT10, MT50, ML10 and ML45 train/test) come from the installed `metaworld` package's
+static env dicts, so they follow whatever that release defines; building the benchmark objects
+(`metaworld.MT10()`, ...) would instantiate every environment and is much slower. LeRobot's difficulty groups
+(`easy`, `medium`, `hard`,
 `very_hard`) are the ones `--env.type=metaworld` accepts.
 """
 
@@ -11,8 +12,9 @@ import metaworld.env_dict as mw_env_dict
 from lerobot_hyper.errors import ConfigError
 from lerobot_hyper.lerobot_compat import lerobot_metaworld_module
 
-# LeRobot's Meta-World tables (task -> instruction, task -> scripted expert, difficulty groups): the instructions a
-# dataset recorded here, `--env.type=mw_multitask` and LeRobot's own `--env.type=metaworld` all share.
+# LeRobot's Meta-World tables (task -> instruction, task -> scripted expert, difficulty groups): the
+# instructions a dataset recorded here, `--env.type=mw_multitask` and LeRobot's own `--env.type=metaworld` all
+# share.
 _lerobot_metaworld = lerobot_metaworld_module()
 TASK_DESCRIPTIONS: dict[str, str] = _lerobot_metaworld.TASK_DESCRIPTIONS
 TASK_POLICY_MAPPING: dict = _lerobot_metaworld.TASK_POLICY_MAPPING
@@ -40,7 +42,8 @@ VALID_TASKS: list[str] = sorted(TASK_DESCRIPTIONS)
 
 
 def resolve_tasks(spec: str) -> list[str]:
-    """Expand a comma list of task names and/or split names into task names (first occurrence order, no repeats).
+    """Expand a comma list of task names and/or split names into task names (first occurrence order, no
+    repeats).
 
     Example: `resolve_tasks("ML10_test,reach-v3")` gives the 5 ML10 test tasks followed by `reach-v3`.
     """

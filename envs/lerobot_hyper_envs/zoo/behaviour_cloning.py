@@ -45,8 +45,16 @@ class FeaturisedDemos:
         return torch.nonzero(self.task_of_frame == self.instructions.index(instruction)).squeeze(1)
 
 
-def train_task(demos: FeaturisedDemos, featurizer: ZooFeaturizer, instruction: str, seeds: list[int], steps: int,
-               batch_size: int, lr: float, checkpoint_steps: set[int]) -> Iterator[tuple[int, GeneratedWeights]]:
+def train_task(
+    demos: FeaturisedDemos,
+    featurizer: ZooFeaturizer,
+    instruction: str,
+    seeds: list[int],
+    steps: int,
+    batch_size: int,
+    lr: float,
+    checkpoint_steps: set[int],
+) -> Iterator[tuple[int, GeneratedWeights]]:
     """Yields (step, weights of all seeds) at each checkpoint step; weight set k belongs to seeds[k]."""
     architecture: ZooArchitecture = featurizer.architecture
     generator = torch.Generator().manual_seed(seeds[0])
@@ -61,7 +69,8 @@ def train_task(demos: FeaturisedDemos, featurizer: ZooFeaturizer, instruction: s
         loss = F.mse_loss(act(features, list(weights), architecture, group), demos.actions[picked])
         if not torch.isfinite(loss):
             raise FloatingPointError(
-                f"Behaviour cloning of {instruction!r} (seeds {seeds}): the loss is {loss.item()} at step {step}; "
+                f"Behaviour cloning of {instruction!r} (seeds {seeds}): the loss is {loss.item()} at step "
+                f"{step}; "
                 "the demos are finite, so lower --optimizer.lr."
             )
         optimizer.zero_grad()
@@ -72,10 +81,10 @@ def train_task(demos: FeaturisedDemos, featurizer: ZooFeaturizer, instruction: s
 
 
 def checkpoint_schedule(steps: int, save_from_step: int, save_every: int) -> set[int]:
-    """Steps at which policies are saved: save_from_step, then every save_every steps (the paper's SAC scheme)."""
+    """Steps at which policies are saved: save_from_step, then every save_every steps (the paper's SAC
+    scheme)."""
     if not 1 <= save_from_step <= steps:
         raise ValueError(f"--save_from_step={save_from_step} must be in [1, --steps={steps}].")
     if save_every < 1:
         raise ValueError(f"--save_every={save_every} must be positive.")
     return set(range(save_from_step, steps + 1, save_every))
-

@@ -1,27 +1,31 @@
 """`lerobot-hyper-zoo`: build the policy zoo Gen-HypRL learns from.
 
 For each task, small policies of one fixed architecture are trained and saved along training (from
-`--save_from_step`, every `--save_every` steps; the paper saves SAC checkpoints every 500 steps after 150k). Each
-saved policy is measured in the simulator (`--eval_episodes`, episodes ending at success as in `lerobot-eval`) and
-its own rollouts are recorded (`--rollout_episodes`, each running `--post_success_steps` steps past success) into
-the zoo's rollouts dataset, `<output_dir>/rollouts`: the `--dataset` of `lerobot-train --policy.type=gen_hyprl`,
-which pairs every policy with the behaviour embedding of its own rollouts (as the paper and Make-An-Agent do).
+`--save_from_step`, every `--save_every` steps; the paper saves SAC checkpoints every 500 steps after 150k).
+Each saved policy is measured in the simulator (`--eval_episodes`, episodes ending at success as in
+`lerobot-eval`) and its own rollouts are recorded (`--rollout_episodes`, each running `--post_success_steps`
+steps past success) into the zoo's rollouts dataset, `<output_dir>/rollouts`: the `--dataset` of
+`lerobot-train --policy.type=gen_hyprl`, which pairs every policy with the behaviour embedding of its own
+rollouts (as the paper and Make-An-Agent do).
 
 Sources:
 * `--source=sac`: stable-baselines3 SAC per task on the simulator's state, the paper's zoo.
-  Meta-World: `--env.type=mw_multitask --env.obs_type=agent_pos --env.full_state=true` (the 39-d state, nothing
-  rendered), Meta-World's dense reward, episodes running on past success to the 500-step limit.
-  Cheetah-Vel: `--env.type=cheetah_vel --env.task=train`. `--sac_warm_start_steps=N` first trains one SAC over all
-  the tasks' velocities and starts each task's SAC from it (`warm_start.py`), for machines where 550k steps per
-  velocity from scratch are out of reach; it relabels Cheetah-Vel's reward for other velocities, which Meta-World's
-  tasks (other rewards, other objects) do not allow.
-* `--source=bc`: behaviour cloning on a LeRobotDataset of demos (`lerobot-hyper-record`); `--env.type=mw_multitask`
-  measures and records each policy (LeRobot's `--env.type=metaworld` measures only: its episodes end at success).
+  Meta-World: `--env.type=mw_multitask --env.obs_type=agent_pos --env.full_state=true` (the 39-d state,
+  nothing rendered), Meta-World's dense reward, episodes running on past success to the 500-step limit.
+  Cheetah-Vel: `--env.type=cheetah_vel --env.task=train`. `--sac_warm_start_steps=N` first trains one SAC over
+  all the tasks' velocities and starts each task's SAC from it (`warm_start.py`), for machines where 550k
+  steps per velocity from scratch are out of reach; it relabels Cheetah-Vel's reward for other velocities,
+  which Meta-World's tasks (other rewards, other objects) do not allow.
+* `--source=bc`: behaviour cloning on a LeRobotDataset of demos (`lerobot-hyper-record`);
+`--env.type=mw_multitask`
+  measures and records each policy (LeRobot's `--env.type=metaworld` measures only: its episodes end at
+  success).
 
 An interrupted build continues with the same command plus `--resume=true` (`writer.py` says what is kept).
 
 Examples:
-    lerobot-hyper-zoo --source=sac --env.type=mw_multitask --env.task=reach-v3,door-open-v3 --env.obs_type=agent_pos \
+    lerobot-hyper-zoo --source=sac --env.type=mw_multitask --env.task=reach-v3,door-open-v3
+    --env.obs_type=agent_pos \
         --env.full_state=true --output_dir=zoo/mw --steps=300000 --save_from_step=150000 --save_every=5000
     lerobot-hyper-zoo --source=sac --env.type=cheetah_vel --env.task=train --output_dir=zoo/cheetah_vel \
         --sac_warm_start_steps=80000 --steps=2000 --save_from_step=250 --save_every=250
@@ -88,7 +92,8 @@ class ZooBuildConfig:
     output_dir: Path
     # bc: the demos. sac: unused.
     dataset: DatasetConfig | None = None
-    # sac: the tasks to train (mw_multitask or cheetah_vel). bc: where policies are measured and recorded (optional).
+    # sac: the tasks to train (mw_multitask or cheetah_vel). bc: where policies are measured and recorded
+    # (optional).
     env: EnvConfig | None = None
     # Architecture shared by every policy of the zoo: an MLP with num_hidden_layers x hidden_dim ReLU layers.
     hidden_dim: int = 128
@@ -112,17 +117,17 @@ class ZooBuildConfig:
     sac_learning_starts: int = 10_000
     sac_batch_size: int = 256
     sac_learning_rate: float = 3e-4
-    # sac, Cheetah-Vel: steps of one SAC that reads the target velocity, trained on all the tasks' velocities with
-    # relabelled replay, from which every task's SAC run starts (0: each task from scratch, as the paper). Saved in
-    # <output_dir>/warm_start and reused by a resumed build. See warm_start.py for why.
+    # sac, Cheetah-Vel: steps of one SAC that reads the target velocity, trained on all the tasks' velocities
+    # with relabelled replay, from which every task's SAC run starts (0: each task from scratch, as the
+    # paper). Saved in <output_dir>/warm_start and reused by a resumed build. See warm_start.py for why.
     sac_warm_start_steps: int = 0
     # Episodes each saved policy is measured for (0: not measured).
     eval_episodes: int = 1
     # Episodes of each saved policy recorded into <output_dir>/rollouts (needs an env that runs past success:
     # mw_multitask or cheetah_vel; with no --env, bc zoos have no rollouts).
     rollout_episodes: int = 1
-    # Steps recorded after the success step of each rollout: the post-success states of the behaviour embedding
-    # (Make-An-Agent and the paper: 3). Rollouts that never succeed run to the step limit.
+    # Steps recorded after the success step of each rollout: the post-success states of the behaviour
+    # embedding (Make-An-Agent and the paper: 3). Rollouts that never succeed run to the step limit.
     post_success_steps: int = 3
     # Continue an interrupted build in --output_dir (same command otherwise): finished tasks are kept.
     resume: bool = False
@@ -141,24 +146,34 @@ class ZooBuildConfig:
             raise ConfigError("--source=bc needs the demos: --dataset.repo_id=... [--dataset.root=...].")
         if self.source == "sac":
             if not isinstance(self.env, CheetahVelEnvConfig | MetaworldMultitaskEnvConfig):
-                raise ConfigError("--source=sac trains on a simulator's state: pass --env.type=mw_multitask "
-                                 "--env.obs_type=agent_pos --env.full_state=true, or --env.type=cheetah_vel.")
+                raise ConfigError(
+                    "--source=sac trains on a simulator's state: pass --env.type=mw_multitask "
+                    "--env.obs_type=agent_pos --env.full_state=true, or --env.type=cheetah_vel."
+                )
             if isinstance(self.env, MetaworldMultitaskEnvConfig) and self.env.obs_type != "agent_pos":
-                raise ConfigError(f"--env.obs_type={self.env.obs_type!r}: SAC zoo policies read the state only, so "
-                                 "nothing needs rendering; pass --env.obs_type=agent_pos --env.full_state=true.")
+                raise ConfigError(
+                    f"--env.obs_type={self.env.obs_type!r}: SAC zoo policies read the state only, so "
+                    "nothing needs rendering; pass --env.obs_type=agent_pos --env.full_state=true."
+                )
         if self.sac_warm_start_steps < 0:
-            raise ConfigError(f"--sac_warm_start_steps={self.sac_warm_start_steps}: expected >= 0 (0: no warm start).")
+            raise ConfigError(
+                f"--sac_warm_start_steps={self.sac_warm_start_steps}: expected >= 0 (0: no warm start)."
+            )
         if self.sac_warm_start_steps and not isinstance(self.env, CheetahVelEnvConfig):
-            raise ConfigError("--sac_warm_start_steps is for --source=sac --env.type=cheetah_vel: the warm start "
-                             "relabels Cheetah-Vel's reward for other velocities; Meta-World tasks train from scratch.")
+            raise ConfigError(
+                "--sac_warm_start_steps is for --source=sac --env.type=cheetah_vel: the warm start "
+                "relabels Cheetah-Vel's reward for other velocities; Meta-World tasks train from scratch."
+            )
         if self.seeds_per_task < 1 or self.hidden_dim < 1 or self.num_hidden_layers < 1:
             raise ConfigError("--seeds_per_task, --hidden_dim and --num_hidden_layers must be positive.")
         if self.eval_episodes < 0 or self.rollout_episodes < 0 or self.post_success_steps < 0:
             raise ConfigError("--eval_episodes, --rollout_episodes and --post_success_steps must be >= 0.")
         if self.records_rollouts and self.env.type not in SIMULATED_ENV_TYPES:
-            raise ConfigError(f"--rollout_episodes={self.rollout_episodes} records each policy past its success, which "
-                             f"--env.type={self.env.type} does not run (its episodes end at success); use "
-                             f"--env.type={' or '.join(SIMULATED_ENV_TYPES)}, or --rollout_episodes=0.")
+            raise ConfigError(
+                f"--rollout_episodes={self.rollout_episodes} records each policy past its success, which "
+                f"--env.type={self.env.type} does not run (its episodes end at success); use "
+                f"--env.type={' or '.join(SIMULATED_ENV_TYPES)}, or --rollout_episodes=0."
+            )
         if self.push_to_hub and not self.repo_id:
             raise ConfigError("--push_to_hub=true needs --repo_id=<user>/<zoo>.")
         checkpoint_schedule(self.steps, self.save_from_step, self.save_every)
@@ -183,17 +198,33 @@ class ZooBuildConfig:
 
 def feature_dim(features: dict, key: str) -> int:
     if key not in features:
-        raise KeyError(f"--state_keys names {key!r}, which the data does not have; it has {sorted(features)}.")
+        raise KeyError(
+            f"--state_keys names {key!r}, which the data does not have; it has {sorted(features)}."
+        )
     return math.prod(features[key]["shape"])
 
 
-def _writer(cfg: ZooBuildConfig, architecture: ZooArchitecture, featurizer: ZooFeaturizer, tasks: list[str],
-            recorder: RolloutRecorder | None, **kwargs) -> ZooWriter:
+def _writer(
+    cfg: ZooBuildConfig,
+    architecture: ZooArchitecture,
+    featurizer: ZooFeaturizer,
+    tasks: list[str],
+    recorder: RolloutRecorder | None,
+    **kwargs,
+) -> ZooWriter:
     return ZooWriter(
-        cfg.output_dir, architecture, featurizer.input_mean, featurizer.input_std, tasks, cfg.build_settings(),
-        cfg.resume, rollout_features=recorder.features if recorder else None,
-        fps=cfg.env.fps if recorder else None, post_success_steps=cfg.post_success_steps if recorder else 0,
-        deprecated_flags=DEPRECATED_FLAGS, **kwargs,
+        cfg.output_dir,
+        architecture,
+        featurizer.input_mean,
+        featurizer.input_std,
+        tasks,
+        cfg.build_settings(),
+        cfg.resume,
+        rollout_features=recorder.features if recorder else None,
+        fps=cfg.env.fps if recorder else None,
+        post_success_steps=cfg.post_success_steps if recorder else 0,
+        deprecated_flags=DEPRECATED_FLAGS,
+        **kwargs,
     )
 
 
@@ -203,8 +234,15 @@ def _close(*simulators: ZooEvaluator | RolloutRecorder | None) -> None:
             simulator.close()
 
 
-def _rollouts(cfg: ZooBuildConfig, recorder: RolloutRecorder | None, writer: ZooWriter, part: LeRobotDataset | None,
-              task: str, instruction: str, weights) -> list[int]:
+def _rollouts(
+    cfg: ZooBuildConfig,
+    recorder: RolloutRecorder | None,
+    writer: ZooWriter,
+    part: LeRobotDataset | None,
+    task: str,
+    instruction: str,
+    weights,
+) -> list[int]:
     if recorder is None:
         return []
     first_seed = cfg.seed + ROLLOUT_SEED_OFFSET + writer.committed_rollouts + part.meta.total_episodes
@@ -216,12 +254,16 @@ def build_bc(cfg: ZooBuildConfig) -> ZooWriter:
     features = dataset.meta.features
     image_key = cfg.image_key if cfg.image_size > 0 else None
     if image_key is not None and image_key not in features:
-        raise KeyError(f"--image_key={image_key!r} is not in the dataset ({sorted(features)}); or --image_size=0.")
+        raise KeyError(
+            f"--image_key={image_key!r} is not in the dataset ({sorted(features)}); or --image_size=0."
+        )
     state_keys = cfg.state_keys or [OBS_STATE]
     in_dim = (3 * cfg.image_size**2 if image_key else 0) + sum(feature_dim(features, k) for k in state_keys)
     architecture = ZooArchitecture(
         dims=(in_dim, *[cfg.hidden_dim] * cfg.num_hidden_layers, feature_dim(features, ACTION)),
-        state_keys=tuple(state_keys), image_key=image_key, image_size=cfg.image_size if image_key else 0,
+        state_keys=tuple(state_keys),
+        image_key=image_key,
+        image_size=cfg.image_size if image_key else 0,
     )
     demos = FeaturisedDemos(dataset, ZooFeaturizer(architecture))
     featurizer = ZooFeaturizer(architecture, *demos.standardisation())
@@ -238,14 +280,31 @@ def build_bc(cfg: ZooBuildConfig) -> ZooWriter:
             logging.info(f"Behaviour cloning {len(cfg.seeds)} policies of {instruction!r}")
             part = writer.start_task(task)
             env_task = env_task_for(cfg.env, instruction) if recorder else None
-            for step, weights in train_task(demos, featurizer, instruction, cfg.seeds, cfg.steps, cfg.batch_size,
-                                            cfg.optimizer.lr, cfg.checkpoint_steps):
+            for step, weights in train_task(
+                demos,
+                featurizer,
+                instruction,
+                cfg.seeds,
+                cfg.steps,
+                cfg.batch_size,
+                cfg.optimizer.lr,
+                cfg.checkpoint_steps,
+            ):
                 measured = evaluator.measure(instruction, weights) if evaluator else unmeasured
                 for k, (seed, measurement) in enumerate(zip(cfg.seeds, measured, strict=True)):
                     own = [w[k : k + 1] for w in weights]
                     episodes = _rollouts(cfg, recorder, writer, part, env_task, instruction, own)
-                    writer.add(own, episodes, task=task, instruction=instruction, source="bc", seed=seed, step=step,
-                               success=measurement.success, mean_return=measurement.mean_return)
+                    writer.add(
+                        own,
+                        episodes,
+                        task=task,
+                        instruction=instruction,
+                        source="bc",
+                        seed=seed,
+                        step=step,
+                        success=measurement.success,
+                        mean_return=measurement.mean_return,
+                    )
             writer.complete_task()
         writer.finish()
     finally:
@@ -257,24 +316,40 @@ def sac_architecture(cfg: ZooBuildConfig, env_cfg: EnvConfig) -> ZooArchitecture
     features = {env_cfg.features_map[k]: {"shape": f.shape} for k, f in env_cfg.features.items()}
     state_keys = cfg.state_keys or [OBS_ENV_STATE if OBS_ENV_STATE in features else OBS_STATE]
     in_dim = sum(feature_dim(features, key) for key in state_keys)
-    return ZooArchitecture(dims=(in_dim, *[cfg.hidden_dim] * cfg.num_hidden_layers, feature_dim(features, ACTION)),
-                           state_keys=tuple(state_keys))
+    return ZooArchitecture(
+        dims=(in_dim, *[cfg.hidden_dim] * cfg.num_hidden_layers, feature_dim(features, ACTION)),
+        state_keys=tuple(state_keys),
+    )
 
 
 def build_sac(cfg: ZooBuildConfig) -> ZooWriter:
     require_stable_baselines3()
-    env_cfg = dataclasses.replace(cfg.env, render_mode=None) if isinstance(cfg.env, CheetahVelEnvConfig) else cfg.env
+    env_cfg = (
+        dataclasses.replace(cfg.env, render_mode=None)
+        if isinstance(cfg.env, CheetahVelEnvConfig)
+        else cfg.env
+    )
     tasks = zoo_tasks(env_cfg)
     architecture = sac_architecture(cfg, env_cfg)
     raw_keys = zoo_input_keys(env_cfg, architecture)
     featurizer = ZooFeaturizer(architecture)  # SAC sees raw states: identity standardisation
     recorder = RolloutRecorder(env_cfg, featurizer, cfg.post_success_steps) if cfg.records_rollouts else None
     pattern = TASK_PARAMETER_PATTERN if isinstance(env_cfg, CheetahVelEnvConfig) else None
-    writer = _writer(cfg, architecture, featurizer, [t.name for t in tasks], recorder, task_parameter_pattern=pattern,
-                     kept_folders=(WARM_START_NAME,))
+    writer = _writer(
+        cfg,
+        architecture,
+        featurizer,
+        [t.name for t in tasks],
+        recorder,
+        task_parameter_pattern=pattern,
+        kept_folders=(WARM_START_NAME,),
+    )
     evaluator = ZooEvaluator(env_cfg, featurizer, cfg.eval_episodes, cfg.seed) if cfg.eval_episodes else None
-    sac_kwargs = {"learning_starts": cfg.sac_learning_starts, "batch_size": cfg.sac_batch_size,
-                  "learning_rate": cfg.sac_learning_rate}
+    sac_kwargs = {
+        "learning_starts": cfg.sac_learning_starts,
+        "batch_size": cfg.sac_batch_size,
+        "learning_rate": cfg.sac_learning_rate,
+    }
     teacher = None
     try:
         if cfg.sac_warm_start_steps and not writer.complete:
@@ -282,8 +357,13 @@ def build_sac(cfg: ZooBuildConfig) -> ZooWriter:
 
             teacher_env = make_task_env(env_cfg, tasks[0].name)
             teacher = train_teacher(
-                teacher_env, [t.task_parameter for t in tasks], cfg.sac_warm_start_steps, cfg.seed,
-                sac_policy_kwargs(architecture), sac_kwargs, writer.created_path(WARM_START_NAME),
+                teacher_env,
+                [t.task_parameter for t in tasks],
+                cfg.sac_warm_start_steps,
+                cfg.seed,
+                sac_policy_kwargs(architecture),
+                sac_kwargs,
+                writer.created_path(WARM_START_NAME),
                 writer.created_path(WARM_START_NAME + PARTIAL_SUFFIX),
             )
             teacher_env.close()  # the runs below use the teacher's networks and replay only
@@ -297,15 +377,37 @@ def build_sac(cfg: ZooBuildConfig) -> ZooWriter:
 
                 # called during train_sac, in this iteration (the defaults bind this iteration's values)
                 def save(step: int, weights, seed=seed, task=task, part=part) -> None:
-                    measured = evaluator.measure(task.instruction, weights)[0] if evaluator else Measurement(None, None)
+                    measured = (
+                        evaluator.measure(task.instruction, weights)[0]
+                        if evaluator
+                        else Measurement(None, None)
+                    )
                     episodes = _rollouts(cfg, recorder, writer, part, task.name, task.instruction, weights)
-                    writer.add(weights, episodes, task=task.name, instruction=task.instruction, source="sac",
-                               seed=seed, step=step, task_parameter=task.task_parameter, success=measured.success,
-                               mean_return=measured.mean_return)
+                    writer.add(
+                        weights,
+                        episodes,
+                        task=task.name,
+                        instruction=task.instruction,
+                        source="sac",
+                        seed=seed,
+                        step=step,
+                        task_parameter=task.task_parameter,
+                        success=measured.success,
+                        mean_return=measured.mean_return,
+                    )
 
                 env = ZooInputObservation(make_task_env(env_cfg, task.name), raw_keys)
-                train_sac(env, architecture, cfg.steps, cfg.checkpoint_steps, seed, save, sac_kwargs,
-                          warm_start=(teacher, task.task_parameter) if teacher else None, what=what)
+                train_sac(
+                    env,
+                    architecture,
+                    cfg.steps,
+                    cfg.checkpoint_steps,
+                    seed,
+                    save,
+                    sac_kwargs,
+                    warm_start=(teacher, task.task_parameter) if teacher else None,
+                    what=what,
+                )
                 env.close()
             writer.complete_task()
         writer.finish()
@@ -321,17 +423,23 @@ def _mean_or_dash(values: list[float]) -> str:
 def print_summary(writer: ZooWriter, cfg: ZooBuildConfig) -> None:
     manifest = writer.manifest
     entries = manifest.entries
-    print(f"\nPolicy zoo: {len(entries)} policies of MLP dims {manifest.architecture.dims} in {cfg.output_dir}")
+    print(
+        f"\nPolicy zoo: {len(entries)} policies of MLP dims {manifest.architecture.dims} in {cfg.output_dir}"
+    )
     print(f"{'task':<28} {'policies':>8} {'rollouts':>8} {'mean success':>12} {'mean return':>12}")
     for task in manifest.completed_tasks:
         mine = [e for e in entries if e.task == task]
         success = [e.success for e in mine if e.success is not None]
         returns = [e.mean_return for e in mine if e.mean_return is not None]
         rollouts = sum(len(e.rollout_episodes) for e in mine)
-        print(f"{task[:28]:<28} {len(mine):>8} {rollouts:>8} {_mean_or_dash(success)} {_mean_or_dash(returns)}")
+        print(
+            f"{task[:28]:<28} {len(mine):>8} {rollouts:>8} {_mean_or_dash(success)} {_mean_or_dash(returns)}"
+        )
     if manifest.rollouts is not None:
-        print(f"rollouts dataset (each policy's own rollouts): --dataset.repo_id={manifest.rollouts_repo_id} "
-              f"--dataset.root={cfg.output_dir / manifest.rollouts}")
+        print(
+            f"rollouts dataset (each policy's own rollouts): --dataset.repo_id={manifest.rollouts_repo_id} "
+            f"--dataset.root={cfg.output_dir / manifest.rollouts}"
+        )
     else:
         print("no rollouts recorded: train gen_hyprl on demos with --policy.pairing=task")
 

@@ -1,9 +1,9 @@
 """Rollouts of zoo policies in LeRobot's envs, through the observation path `lerobot-eval` uses.
 
-`lerobot-hyper-zoo` measures each saved policy (`ZooEvaluator`: success rate and average return, episodes ending at
-success as in `lerobot-eval`) and records each saved policy's own rollouts (`record_rollouts`), which Gen-HypRL
-pairs with that policy's parameters: the first frames give the behaviour embedding's trajectory, the frames after
-success its post-success states.
+`lerobot-hyper-zoo` measures each saved policy (`ZooEvaluator`: success rate and average return, episodes
+ending at success as in `lerobot-eval`) and records each saved policy's own rollouts (`record_rollouts`),
+which Gen-HypRL pairs with that policy's parameters: the first frames give the behaviour embedding's
+trajectory, the frames after success its post-success states.
 """
 
 import dataclasses
@@ -26,8 +26,8 @@ from lerobot_policy_hyper.gen_hyprl.zoo.featurizer import ZooFeaturizer, act
 from .tasks import RETURN_ONLY_ENV_TYPES, env_task_for, make_task_env
 
 PolicyFn = Callable[[dict[str, Tensor]], Tensor]
-# Rollout r of a zoo build (its episode index in the rollouts dataset) resets with seed + ROLLOUT_SEED_OFFSET + r:
-# apart from the measurement episodes' seeds, and each rollout with its own object and goal positions.
+# Rollout r of a zoo build (its episode index in the rollouts dataset) resets with seed + ROLLOUT_SEED_OFFSET
+# + r: apart from the measurement episodes' seeds, and each rollout with its own object and goal positions.
 ROLLOUT_SEED_OFFSET = 100_000
 
 
@@ -38,13 +38,18 @@ def make_vector_env(env_cfg: EnvConfig, task: str, n_envs: int) -> gym.vector.Ve
     return vector_env
 
 
-def rollout(vector_env: gym.vector.VectorEnv, policy: PolicyFn, seed: int,
-            on_step: Callable[[dict[str, Tensor], np.ndarray], None] | None = None,
-            post_success_steps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def rollout(
+    vector_env: gym.vector.VectorEnv,
+    policy: PolicyFn,
+    seed: int,
+    on_step: Callable[[dict[str, Tensor], np.ndarray], None] | None = None,
+    post_success_steps: int | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """One episode per sub-env, as `lerobot-eval` runs it. Returns (success, sum of rewards) per sub-env.
 
-    With `post_success_steps` (envs that run on past success), each sub-env's episode stops that many steps after
-    its first success step; its return counts the rewards up to success, as an episode ending there would.
+    With `post_success_steps` (envs that run on past success), each sub-env's episode stops that many steps
+    after its first success step; its return counts the rewards up to success, as an episode ending there
+    would.
     """
     n = vector_env.num_envs
     observation, _ = vector_env.reset(seed=[seed + i for i in range(n)])
@@ -107,10 +112,14 @@ class ZooEvaluator:
         success = np.mean([r[0] for r in results], axis=0)
         returns = np.mean([r[1] for r in results], axis=0)
         if not np.isfinite(returns).all():
-            raise FloatingPointError(f"Zoo policies of {instruction!r} got non-finite returns {returns.tolist()}.")
+            raise FloatingPointError(
+                f"Zoo policies of {instruction!r} got non-finite returns {returns.tolist()}."
+            )
         reports_success = self.env_cfg.type not in RETURN_ONLY_ENV_TYPES
-        return [Measurement(float(s) if reports_success else None, float(r))
-                for s, r in zip(success, returns, strict=True)]
+        return [
+            Measurement(float(s) if reports_success else None, float(r))
+            for s, r in zip(success, returns, strict=True)
+        ]
 
     def close(self) -> None:
         if self._env is not None:
@@ -124,7 +133,11 @@ def rollout_features(env_cfg: EnvConfig) -> dict[str, dict]:
     for raw_key, feature in env_cfg.features.items():
         key = env_cfg.features_map[raw_key]
         if feature.type is FeatureType.VISUAL:
-            features[key] = {"dtype": "image", "shape": tuple(feature.shape), "names": ["height", "width", "channels"]}
+            features[key] = {
+                "dtype": "image",
+                "shape": tuple(feature.shape),
+                "names": ["height", "width", "channels"],
+            }
         else:
             features[key] = {"dtype": "float32", "shape": tuple(feature.shape), "names": None}
     if ACTION not in features:
@@ -133,14 +146,18 @@ def rollout_features(env_cfg: EnvConfig) -> dict[str, dict]:
 
 
 def _frame_value(value: Tensor, spec: dict) -> np.ndarray:
-    if spec["dtype"] == "image":  # observation_to_batch made it float CHW in [0, 1]; stored as the env gave it
+    if (
+        spec["dtype"] == "image"
+    ):  # observation_to_batch made it float CHW in [0, 1]; stored as the env gave it
         return (value * 255).round().to(torch.uint8).permute(1, 2, 0).numpy()
     return value.numpy().astype(np.float32)
 
 
 class RolloutRecorder:
-    """Records zoo policies' own rollouts into a LeRobotDataset, each episode running `post_success_steps` steps past
-    its success (to the step limit if it never succeeds); one env per task, reused across checkpoints."""
+    """Records zoo policies' own rollouts into a LeRobotDataset, each episode running `post_success_steps`
+    steps past its success (to the step limit if it never succeeds); one env per task, reused across
+    checkpoints.
+    """
 
     def __init__(self, env_cfg: EnvConfig, featurizer: ZooFeaturizer, post_success_steps: int):
         self.env_cfg, self.featurizer, self.post_success_steps = env_cfg, featurizer, post_success_steps
@@ -148,21 +165,38 @@ class RolloutRecorder:
         self._env: gym.vector.VectorEnv | None = None
         self._task: str | None = None
 
-    def record(self, dataset: LeRobotDataset, task: str, instruction: str, weights: GeneratedWeights,
-               first_seed: int, episodes: int) -> list[int]:
+    def record(
+        self,
+        dataset: LeRobotDataset,
+        task: str,
+        instruction: str,
+        weights: GeneratedWeights,
+        first_seed: int,
+        episodes: int,
+    ) -> list[int]:
         """Append `episodes` rollouts of one policy to `dataset`; returns their episode indices in it."""
         if self._task != task:
             self.close()
-            self._env, self._task = gym.vector.SyncVectorEnv([lambda: make_task_env(self.env_cfg, task)]), task
+            self._env, self._task = (
+                gym.vector.SyncVectorEnv([lambda: make_task_env(self.env_cfg, task)]),
+                task,
+            )
 
         def add_frame(batch: dict[str, Tensor], action: np.ndarray) -> None:
-            frame = {key: _frame_value(batch[key][0], spec) for key, spec in self.features.items() if key != ACTION}
+            frame = {
+                key: _frame_value(batch[key][0], spec) for key, spec in self.features.items() if key != ACTION
+            }
             dataset.add_frame({**frame, ACTION: action[0].astype(np.float32), "task": instruction})
 
         indices = []
         for episode in range(episodes):
-            rollout(self._env, zoo_policy_fn(self.featurizer, weights), first_seed + episode, on_step=add_frame,
-                    post_success_steps=self.post_success_steps)
+            rollout(
+                self._env,
+                zoo_policy_fn(self.featurizer, weights),
+                first_seed + episode,
+                on_step=add_frame,
+                post_success_steps=self.post_success_steps,
+            )
             indices.append(dataset.meta.total_episodes)
             dataset.save_episode()
         return indices

@@ -1,20 +1,22 @@
-"""A shared warm start for per-velocity SAC zoos: one SAC that reads the target velocity, trained on every training
-velocity at once, then specialised to each velocity before that velocity's own SAC run.
+"""A shared warm start for per-velocity SAC zoos: one SAC that reads the target velocity, trained on every
+training velocity at once, then specialised to each velocity before that velocity's own SAC run.
 
-Why: the paper trains SAC from scratch for 550k steps per velocity; on a 2-core CPU that is days for 35 velocities,
-and SAC from scratch for 15k steps does not learn to run. Cheetah-Vel's observation does not depend on the target
-and its reward is a known function of (forward velocity, action, target), so every transition is relabelled with a
-random training velocity when it is sampled (hindsight relabelling): one run learns all training velocities. The
-zoo's policies are still per-velocity SAC runs with checkpoints along training; they start from this shared actor
-and critic with the velocity input folded into the first layer's bias (exact for a fixed velocity), and with the
-teacher's replay buffer relabelled to their velocity. Test velocities are never sampled, so they stay unseen.
+Why: the paper trains SAC from scratch for 550k steps per velocity; on a 2-core CPU that is days for 35
+velocities, and SAC from scratch for 15k steps does not learn to run. Cheetah-Vel's observation does not
+depend on the target and its reward is a known function of (forward velocity, action, target), so every
+transition is relabelled with a random training velocity when it is sampled (hindsight relabelling): one run
+learns all training velocities. The zoo's policies are still per-velocity SAC runs with checkpoints along
+training; they start from this shared actor and critic with the velocity input folded into the first layer's
+bias (exact for a fixed velocity), and with the teacher's replay buffer relabelled to their velocity. Test
+velocities are never sampled, so they stay unseen.
 
-Because every zoo policy starts from this one teacher, the teacher itself run at a test velocity (its velocity input
-set there: `teacher_policy_at`) is the reference a generator of those policies is measured against.
+Because every zoo policy starts from this one teacher, the teacher itself run at a test velocity (its velocity
+input set there: `teacher_policy_at`) is the reference a generator of those policies is measured against.
 
-Stored without pickle, so a zoo shared with its warm start is safe to load: the networks as safetensors, the replay
-buffer as NumPy arrays (`.npz`, read with allow_pickle=False), what they were trained with as JSON. A folder is
-written under `<folder>.partial` and renamed when complete, so one left by an interrupted build is always whole.
+Stored without pickle, so a zoo shared with its warm start is safe to load: the networks as safetensors, the
+replay buffer as NumPy arrays (`.npz`, read with allow_pickle=False), what they were trained with as JSON. A
+folder is written under `<folder>.partial` and renamed when complete, so one left by an interrupted build is
+always whole.
 """
 
 import json
@@ -38,7 +40,15 @@ NETWORKS_FILE = "teacher.safetensors"
 BUFFER_FILE = "replay_buffer.npz"
 INFO_FILE = "warm_start.json"
 NETWORKS = ("actor", "critic", "critic_target")
-BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts", "x_velocities")
+BUFFER_ARRAYS = (
+    "observations",
+    "next_observations",
+    "actions",
+    "rewards",
+    "dones",
+    "timeouts",
+    "x_velocities",
+)
 
 
 class TargetVelocityInObservation(gym.Wrapper):
@@ -50,7 +60,8 @@ class TargetVelocityInObservation(gym.Wrapper):
         self.rng = np.random.default_rng(seed)
         state_space = env.observation_space[STATE_KEY]
         self.observation_space = spaces.Box(
-            np.append(state_space.low, 0.0).astype(np.float32), np.append(state_space.high, np.inf).astype(np.float32)
+            np.append(state_space.low, 0.0).astype(np.float32),
+            np.append(state_space.high, np.inf).astype(np.float32),
         )
 
     def _with_target(self, observation) -> np.ndarray:
@@ -68,7 +79,8 @@ class TargetVelocityInObservation(gym.Wrapper):
 
 
 class VelocityRelabellingBuffer(ReplayBuffer):
-    """SAC replay buffer whose samples get a random training velocity: last observation entry and reward rewritten."""
+    """SAC replay buffer whose samples get a random training velocity: last observation entry and reward
+    rewritten."""
 
     def __init__(self, *args, velocities: list[float], **kwargs):
         super().__init__(*args, **kwargs)
@@ -82,35 +94,62 @@ class VelocityRelabellingBuffer(ReplayBuffer):
     def _get_samples(self, batch_inds, env=None):
         # One env per teacher (n_envs=1), so column 0 is the transition that super() samples.
         samples = super()._get_samples(batch_inds, env)
-        targets = np.random.choice(self.velocities, size=len(batch_inds))  # np.random, as super() draws indices
+        targets = np.random.choice(
+            self.velocities, size=len(batch_inds)
+        )  # np.random, as super() draws indices
         rewards = cheetah_vel_reward(self.x_velocities[batch_inds, 0], self.actions[batch_inds, 0], targets)
         observations, next_observations = samples.observations.clone(), samples.next_observations.clone()
         observations[:, -1] = next_observations[:, -1] = self.to_torch(targets)
-        return samples._replace(observations=observations, next_observations=next_observations,
-                                rewards=self.to_torch(rewards.astype(np.float32)).reshape(-1, 1))
+        return samples._replace(
+            observations=observations,
+            next_observations=next_observations,
+            rewards=self.to_torch(rewards.astype(np.float32)).reshape(-1, 1),
+        )
 
     def transitions_at(self, velocity: float) -> dict[str, np.ndarray]:
         """Every stored transition with the target set to `velocity`, the velocity column dropped."""
         n = self.buffer_size if self.full else self.pos
         return {
-            "observations": self.observations[:n, :, :-1], "next_observations": self.next_observations[:n, :, :-1],
-            "actions": self.actions[:n], "dones": self.dones[:n], "timeouts": self.timeouts[:n],
-            "rewards": cheetah_vel_reward(self.x_velocities[:n], self.actions[:n], velocity).astype(np.float32),
+            "observations": self.observations[:n, :, :-1],
+            "next_observations": self.next_observations[:n, :, :-1],
+            "actions": self.actions[:n],
+            "dones": self.dones[:n],
+            "timeouts": self.timeouts[:n],
+            "rewards": cheetah_vel_reward(self.x_velocities[:n], self.actions[:n], velocity).astype(
+                np.float32
+            ),
         }
 
 
-def _teacher_info(velocities: list[float], steps: int, seed: int, policy_kwargs: dict, sac_kwargs: dict) -> dict:
-    return json.loads(json.dumps({
-        "velocities": [float(v) for v in velocities], "steps": steps, "seed": seed,
-        "net_arch": policy_kwargs["net_arch"], "sac_kwargs": sac_kwargs,
-    }))
+def _teacher_info(
+    velocities: list[float], steps: int, seed: int, policy_kwargs: dict, sac_kwargs: dict
+) -> dict:
+    return json.loads(
+        json.dumps(
+            {
+                "velocities": [float(v) for v in velocities],
+                "steps": steps,
+                "seed": seed,
+                "net_arch": policy_kwargs["net_arch"],
+                "sac_kwargs": sac_kwargs,
+            }
+        )
+    )
 
 
-def _new_teacher(env: gym.Env, velocities: list[float], seed: int, policy_kwargs: dict, sac_kwargs: dict) -> SAC:
+def _new_teacher(
+    env: gym.Env, velocities: list[float], seed: int, policy_kwargs: dict, sac_kwargs: dict
+) -> SAC:
     return SAC(
-        "MlpPolicy", TargetVelocityInObservation(env, velocities, seed), seed=seed, device="cpu", verbose=0,
-        policy_kwargs=policy_kwargs, replay_buffer_class=VelocityRelabellingBuffer,
-        replay_buffer_kwargs={"velocities": list(velocities)}, **sac_kwargs,
+        "MlpPolicy",
+        TargetVelocityInObservation(env, velocities, seed),
+        seed=seed,
+        device="cpu",
+        verbose=0,
+        policy_kwargs=policy_kwargs,
+        replay_buffer_class=VelocityRelabellingBuffer,
+        replay_buffer_kwargs={"velocities": list(velocities)},
+        **sac_kwargs,
     )
 
 
@@ -119,9 +158,14 @@ def save_teacher(model: SAC, info: dict, folder: Path, staging: Path) -> None:
     if staging.exists():
         shutil.rmtree(staging)
     staging.mkdir(parents=True)
-    tensors = {f"{name}.{key}": value.detach().contiguous()
-               for name in NETWORKS for key, value in getattr(model, name).state_dict().items()}
-    save_file({**tensors, "log_ent_coef": model.log_ent_coef.detach().contiguous()}, str(staging / NETWORKS_FILE))
+    tensors = {
+        f"{name}.{key}": value.detach().contiguous()
+        for name in NETWORKS
+        for key, value in getattr(model, name).state_dict().items()
+    }
+    save_file(
+        {**tensors, "log_ent_coef": model.log_ent_coef.detach().contiguous()}, str(staging / NETWORKS_FILE)
+    )
     buffer = model.replay_buffer
     n = buffer.buffer_size if buffer.full else buffer.pos
     np.savez(staging / BUFFER_FILE, **{name: getattr(buffer, name)[:n] for name in BUFFER_ARRAYS})
@@ -135,13 +179,17 @@ def load_teacher(folder: Path, env: gym.Env, info: dict, policy_kwargs: dict, sa
     num_timesteps = saved.pop("num_timesteps")
     if saved != info:
         changed = sorted(k for k in set(saved) | set(info) if saved.get(k) != info.get(k))
-        raise ValueError(f"The SAC warm start in {folder} was trained with other settings ({changed}); build the zoo "
-                         "into a new --output_dir.")
+        raise ValueError(
+            f"The SAC warm start in {folder} was trained with other settings ({changed}); build the zoo "
+            "into a new --output_dir."
+        )
     model = _new_teacher(env, info["velocities"], info["seed"], policy_kwargs, sac_kwargs)
     tensors = load_file(str(folder / NETWORKS_FILE))
     for name in NETWORKS:
         prefix = f"{name}."
-        getattr(model, name).load_state_dict({k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)})
+        getattr(model, name).load_state_dict(
+            {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
+        )
     with torch.no_grad():
         model.log_ent_coef.copy_(tensors["log_ent_coef"])
     arrays = np.load(folder / BUFFER_FILE, allow_pickle=False)
@@ -154,10 +202,18 @@ def load_teacher(folder: Path, env: gym.Env, info: dict, policy_kwargs: dict, sa
     return model
 
 
-def train_teacher(env: gym.Env, velocities: list[float], steps: int, seed: int, policy_kwargs: dict,
-                  sac_kwargs: dict, folder: Path, staging: Path) -> SAC:
-    """SAC on all `velocities` at once (relabelled replay), saved to `folder`; reloaded from there if an earlier
-    (interrupted) build of the same zoo saved it."""
+def train_teacher(
+    env: gym.Env,
+    velocities: list[float],
+    steps: int,
+    seed: int,
+    policy_kwargs: dict,
+    sac_kwargs: dict,
+    folder: Path,
+    staging: Path,
+) -> SAC:
+    """SAC on all `velocities` at once (relabelled replay), saved to `folder`; reloaded from there if an
+    earlier (interrupted) build of the same zoo saved it."""
     info = _teacher_info(velocities, steps, seed, policy_kwargs, sac_kwargs)
     if (folder / INFO_FILE).is_file():
         logging.info(f"Reusing the SAC warm start in {folder}")
@@ -170,18 +226,22 @@ def train_teacher(env: gym.Env, velocities: list[float], steps: int, seed: int, 
 
 
 def teacher_policy_at(folder: Path, velocity: float) -> GeneratedWeights:
-    """The saved teacher's deterministic actor with its velocity input held at `velocity`, as zoo-architecture rows
-    (1, out, in + 1) per layer: runnable by `ZooFeaturizer` / `act` like any zoo policy, at any velocity."""
+    """The saved teacher's deterministic actor with its velocity input held at `velocity`, as zoo-architecture
+    rows (1, out, in + 1) per layer: runnable by `ZooFeaturizer` / `act` like any zoo policy, at any velocity.
+    """
     tensors = load_file(str(folder / NETWORKS_FILE))
     hidden = sorted({int(k.split(".")[2]) for k in tensors if k.startswith("actor.latent_pi.")})
     layers = [(tensors[f"actor.latent_pi.{i}.weight"], tensors[f"actor.latent_pi.{i}.bias"]) for i in hidden]
     layers.append((tensors["actor.mu.weight"], tensors["actor.mu.bias"]))
-    layers[0] = fold_column(*layers[0], column=layers[0][0].shape[1] - 1, value=velocity)  # velocity: last input
+    layers[0] = fold_column(
+        *layers[0], column=layers[0][0].shape[1] - 1, value=velocity
+    )  # velocity: last input
     return [torch.cat([weight, bias[:, None]], dim=1).unsqueeze(0) for weight, bias in layers]
 
 
-def fold_column(weight: torch.Tensor, bias: torch.Tensor, column: int,
-                value: float) -> tuple[torch.Tensor, torch.Tensor]:
+def fold_column(
+    weight: torch.Tensor, bias: torch.Tensor, column: int, value: float
+) -> tuple[torch.Tensor, torch.Tensor]:
     """A Linear layer with input `column` held at `value`: that column moves into the bias (exact)."""
     return torch.cat([weight[:, :column], weight[:, column + 1 :]], dim=1), bias + value * weight[:, column]
 

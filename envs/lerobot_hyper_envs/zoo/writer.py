@@ -1,14 +1,17 @@
-"""Writes a policy zoo folder (`lerobot_policy_hyper.gen_hyprl.zoo.format`), so that an interrupted build resumes.
+"""Writes a policy zoo folder (`lerobot_policy_hyper.gen_hyprl.zoo.format`), so that an interrupted build
+resumes.
 
 What a build leaves on disk at any moment:
 
     build.json            the build's configuration; `--resume=true` continues only the same build
     .build_journal        every path the build created, written before the path is: what a resume may remove
-    manifest.json         the tasks finished so far (`completed_tasks`) and their policies; rewritten atomically
+    manifest.json         the tasks finished so far (`completed_tasks`) and their policies; rewritten
+    atomically
                           after each task, so an interrupted build stays loadable
     policies/...          one file per policy, each written atomically
     rollouts_by_task/<t>  each finished task's rollouts (a LeRobotDataset; `<t>.partial` while being recorded)
-    rollouts/             all tasks' rollouts in one LeRobotDataset, written at the end (`rollouts.partial` first)
+    rollouts/             all tasks' rollouts in one LeRobotDataset, written at the end (`rollouts.partial`
+    first)
 
 A resumed build keeps the finished tasks, and removes what the interrupted one created but did not finish
 (journalled paths the manifest does not reference): nothing it did not create is ever removed or overwritten.
@@ -56,7 +59,8 @@ class ZooResumeError(ValueError):
 
 
 def _flat(settings: dict, prefix: str = "") -> dict:
-    """Nested settings as {"env.task": ...}: a refused resume names the settings that differ, not whole groups."""
+    """Nested settings as {"env.task": ...}: a refused resume names the settings that differ, not whole
+    groups."""
     flat = {}
     for key, value in settings.items():
         if isinstance(value, dict) and value:
@@ -71,19 +75,33 @@ def _slug(text: str) -> str:
 
 
 class ZooWriter:
-    """Builds (or resumes) a zoo folder task by task: `start_task`, `add` per policy, `complete_task`, `finish`."""
+    """Builds (or resumes) a zoo folder task by task: `start_task`, `add` per policy, `complete_task`,
+    `finish`."""
 
-    def __init__(self, root: Path, architecture: ZooArchitecture, input_mean: Tensor, input_std: Tensor,
-                 tasks: list[str], build_config: dict, resume: bool, task_parameter_pattern: str | None = None,
-                 rollout_features: dict | None = None, fps: int | None = None, post_success_steps: int = 0,
-                 kept_folders: tuple[str, ...] = (), deprecated_flags: Mapping[str, str] | None = None):
-        """`deprecated_flags`: {old flag: new flag} of the build's CLI; a resumed build.json written under the old
-        names is read under the new ones."""
+    def __init__(
+        self,
+        root: Path,
+        architecture: ZooArchitecture,
+        input_mean: Tensor,
+        input_std: Tensor,
+        tasks: list[str],
+        build_config: dict,
+        resume: bool,
+        task_parameter_pattern: str | None = None,
+        rollout_features: dict | None = None,
+        fps: int | None = None,
+        post_success_steps: int = 0,
+        kept_folders: tuple[str, ...] = (),
+        deprecated_flags: Mapping[str, str] | None = None,
+    ):
+        """`deprecated_flags`: {old flag: new flag} of the build's CLI; a resumed build.json written under the
+        old names is read under the new ones."""
         self.root = Path(root)
         self.deprecated_flags = deprecated_flags or {}
         if input_mean.shape != (architecture.dims[0],) or input_std.shape != (architecture.dims[0],):
             raise ZooArchitectureError(
-                f"Input normalisation of shape {tuple(input_mean.shape)} does not fit dims[0]={architecture.dims[0]}."
+                f"Input normalisation of shape {tuple(input_mean.shape)} does not fit "
+                f"dims[0]={architecture.dims[0]}."
             )
         self.rollout_features, self.fps = rollout_features, fps
         self.kept_folders = kept_folders
@@ -97,18 +115,27 @@ class ZooWriter:
             self.manifest = self._resume(architecture, input_mean, input_std, tasks, build_config)
         else:
             if self.root.exists() and any(self.root.iterdir()):
-                raise FileExistsError(f"--output_dir={self.root} exists and is not empty; pass a new directory, or "
-                                      "--resume=true to continue an interrupted build there.")
+                raise FileExistsError(
+                    f"--output_dir={self.root} exists and is not empty; pass a new directory, or "
+                    "--resume=true to continue an interrupted build there."
+                )
             self.root.mkdir(parents=True, exist_ok=True)
             self.created_path(JOURNAL_NAME)
             self._write_json(BUILD_NAME, build_config)
             with self._atomic(NORMALIZATION_NAME) as tmp:
-                save_file({"mean": input_mean.float().contiguous(), "std": input_std.float().contiguous()}, str(tmp))
-            self.manifest = ZooManifest(architecture, task_parameter_pattern=task_parameter_pattern, tasks=list(tasks),
-                                        post_success_steps=post_success_steps)
+                save_file(
+                    {"mean": input_mean.float().contiguous(), "std": input_std.float().contiguous()}, str(tmp)
+                )
+            self.manifest = ZooManifest(
+                architecture,
+                task_parameter_pattern=task_parameter_pattern,
+                tasks=list(tasks),
+                post_success_steps=post_success_steps,
+            )
             self.write_manifest()
 
-    # ---- paths the build creates --------------------------------------------------------------------------------
+    # ---- paths the build creates
+    # --------------------------------------------------------------------------------
     def created_path(self, relative: str) -> Path:
         """Record `relative` as created by this build (before creating it) and return its path.
 
@@ -117,7 +144,9 @@ class ZooWriter:
         path = self.root / relative
         if relative not in self._journalled:
             if path.exists():
-                raise FileExistsError(f"{path} exists and was not written by this zoo build; move it away first.")
+                raise FileExistsError(
+                    f"{path} exists and was not written by this zoo build; move it away first."
+                )
             with open(self.root / JOURNAL_NAME, "a") as journal:
                 journal.write(relative + "\n")
             self._journalled.add(relative)
@@ -133,30 +162,54 @@ class ZooWriter:
     def write_manifest(self) -> None:
         write_text_atomically(self.root / MANIFEST_NAME, json.dumps(self.manifest.to_dict(), indent=2))
 
-    # ---- resuming -----------------------------------------------------------------------------------------------
-    def _resume(self, architecture: ZooArchitecture, input_mean: Tensor, input_std: Tensor, tasks: list[str],
-                build_config: dict) -> ZooManifest:
-        missing = [name for name in (BUILD_NAME, MANIFEST_NAME, NORMALIZATION_NAME) if not (self.root / name).is_file()]
+    # ---- resuming
+    # -----------------------------------------------------------------------------------------------
+    def _resume(
+        self,
+        architecture: ZooArchitecture,
+        input_mean: Tensor,
+        input_std: Tensor,
+        tasks: list[str],
+        build_config: dict,
+    ) -> ZooManifest:
+        missing = [
+            name
+            for name in (BUILD_NAME, MANIFEST_NAME, NORMALIZATION_NAME)
+            if not (self.root / name).is_file()
+        ]
         if missing:
-            raise ZooResumeError(f"--resume=true: {self.root} holds no zoo build to resume (no {', '.join(missing)}); "
-                                 "start a build there without --resume.")
-        saved = renamed_settings(_flat(json.loads((self.root / BUILD_NAME).read_text())), self.deprecated_flags)
+            raise ZooResumeError(
+                f"--resume=true: {self.root} holds no zoo build to resume (no {', '.join(missing)}); "
+                "start a build there without --resume."
+            )
+        saved = renamed_settings(
+            _flat(json.loads((self.root / BUILD_NAME).read_text())), self.deprecated_flags
+        )
         wanted = _flat(build_config)
         changed = sorted(k for k in set(saved) | set(wanted) if saved.get(k) != wanted.get(k))
         if changed:
             details = "; ".join(f"{k}: {saved.get(k)!r} -> {wanted.get(k)!r}" for k in changed)
-            raise ZooResumeError(f"--resume=true: {self.root} was built with other settings ({details}); resume it "
-                                 "with the command that started it, or build into a new --output_dir.")
+            raise ZooResumeError(
+                f"--resume=true: {self.root} was built with other settings ({details}); resume it "
+                "with the command that started it, or build into a new --output_dir."
+            )
         manifest = ZooManifest.from_dict(json.loads((self.root / MANIFEST_NAME).read_text()))
         normalization = load_file(str(self.root / NORMALIZATION_NAME))
-        if (manifest.architecture != architecture or manifest.tasks != list(tasks)
-                or not torch.equal(normalization["mean"], input_mean.float())
-                or not torch.equal(normalization["std"], input_std.float())):
-            raise ZooResumeError(f"--resume=true: the zoo in {self.root} has another architecture, task list or input "
-                                 "normalisation than this build computes (were its demos changed?).")
+        if (
+            manifest.architecture != architecture
+            or manifest.tasks != list(tasks)
+            or not torch.equal(normalization["mean"], input_mean.float())
+            or not torch.equal(normalization["std"], input_std.float())
+        ):
+            raise ZooResumeError(
+                f"--resume=true: the zoo in {self.root} has another architecture, task list or input "
+                "normalisation than this build computes (were its demos changed?)."
+            )
         self._remove_orphans(manifest)
-        logging.info(f"Resuming the zoo build in {self.root}: {len(manifest.completed_tasks)} of {len(tasks)} tasks "
-                     f"done ({len(manifest.entries)} policies kept)")
+        logging.info(
+            f"Resuming the zoo build in {self.root}: {len(manifest.completed_tasks)} of {len(tasks)} tasks "
+            f"done ({len(manifest.entries)} policies kept)"
+        )
         return manifest
 
     def _remove_orphans(self, manifest: ZooManifest) -> None:
@@ -175,7 +228,8 @@ class ZooWriter:
                 continue
             logging.info(f"Removed {path}, left unfinished by the interrupted build")
 
-    # ---- writing ------------------------------------------------------------------------------------------------
+    # ---- writing
+    # ------------------------------------------------------------------------------------------------
     def is_completed(self, task: str) -> bool:
         return task in self.manifest.completed_tasks
 
@@ -185,7 +239,8 @@ class ZooWriter:
 
     @property
     def committed_rollouts(self) -> int:
-        """Rollout episodes of the finished tasks: where the open task's episodes start in the final dataset."""
+        """Rollout episodes of the finished tasks: where the open task's episodes start in the final
+        dataset."""
         return sum(len(entry.rollout_episodes) for entry in self.manifest.entries)
 
     def start_task(self, task: str) -> LeRobotDataset | None:
@@ -197,13 +252,17 @@ class ZooWriter:
             return None
         relative = f"{ROLLOUT_PARTS}/{self._folders[task]}{PARTIAL_SUFFIX}"
         self._part = LeRobotDataset.create(
-            repo_id=f"local/{self.root.name}_rollouts_{self._folders[task]}", fps=self.fps,
-            root=self.created_path(relative), features=self.rollout_features, use_videos=False,
+            repo_id=f"local/{self.root.name}_rollouts_{self._folders[task]}",
+            fps=self.fps,
+            root=self.created_path(relative),
+            features=self.rollout_features,
+            use_videos=False,
         )
         return self._part
 
     def add(self, weights: GeneratedWeights, rollout_episodes: list[int] = (), **record) -> ZooEntry:
-        """Write one policy of the open task; `rollout_episodes` are its episodes in the task's rollouts dataset."""
+        """Write one policy of the open task; `rollout_episodes` are its episodes in the task's rollouts
+        dataset."""
         task = record["task"]
         if task != self._task:
             raise RuntimeError(f"add() for task {task!r} while task {self._task!r} is open.")
@@ -216,7 +275,8 @@ class ZooWriter:
         return entry
 
     def complete_task(self) -> None:
-        """Commit the open task: its rollouts dataset moves into place, then the manifest lists its policies."""
+        """Commit the open task: its rollouts dataset moves into place, then the manifest lists its
+        policies."""
         task, offset = self._task, self.committed_rollouts
         if self._part is not None:
             self._part.finalize()
@@ -238,8 +298,10 @@ class ZooWriter:
         staging = self.created_path(ROLLOUTS_NAME + PARTIAL_SUFFIX)
         repo_id = f"local/{self.root.name}_rollouts"
         aggregate_datasets(
-            repo_ids=[f"local/{self.root.name}_rollouts_{part.name}" for part in parts], aggr_repo_id=repo_id,
-            roots=parts, aggr_root=staging,
+            repo_ids=[f"local/{self.root.name}_rollouts_{part.name}" for part in parts],
+            aggr_repo_id=repo_id,
+            roots=parts,
+            aggr_root=staging,
         )
         staging.rename(self.created_path(ROLLOUTS_NAME))
         self.manifest.rollouts, self.manifest.rollouts_repo_id = ROLLOUTS_NAME, repo_id
@@ -251,10 +313,15 @@ class ZooWriter:
 
 
 def push_zoo_to_hub(root: Path, repo_id: str, private: bool = False) -> str:
-    """Upload a zoo folder as a Hub dataset repo; `PolicyZoo(repo_id)` reads it back. The build's own bookkeeping
-    (build.json, its journal) stays local."""
+    """Upload a zoo folder as a Hub dataset repo; `PolicyZoo(repo_id)` reads it back. The build's own
+    bookkeeping (build.json, its journal) stays local."""
     api = HfApi()
     api.create_repo(repo_id, repo_type="dataset", private=private, exist_ok=True)
-    commit = api.upload_folder(folder_path=str(root), repo_id=repo_id, repo_type="dataset",
-                               commit_message="Upload policy zoo", ignore_patterns=[BUILD_NAME, JOURNAL_NAME])
+    commit = api.upload_folder(
+        folder_path=str(root),
+        repo_id=repo_id,
+        repo_type="dataset",
+        commit_message="Upload policy zoo",
+        ignore_patterns=[BUILD_NAME, JOURNAL_NAME],
+    )
     return commit.commit_url

@@ -1,14 +1,17 @@
-"""`lerobot-hyper-adapt`: few-shot adaptation of a trained detach policy to a new instruction (paper §3.3, Alg. 2).
+"""`lerobot-hyper-adapt`: few-shot adaptation of a trained detach policy to a new instruction (paper §3.3,
+Alg. 2).
 
-The frozen hypernetwork generates initial target weights for the new instruction; only those generated weights are
-then tuned by behaviour cloning on K demonstrations (observation encoder and hypernetwork stay frozen). The result
-is a normal checkpoint: `lerobot-eval --policy.path=<output_dir>/pretrained_model` acts with the tuned weights
-whenever the env's task string is that instruction, and with generated weights for every other instruction.
+The frozen hypernetwork generates initial target weights for the new instruction; only those generated weights
+are then tuned by behaviour cloning on K demonstrations (observation encoder and hypernetwork stay frozen).
+The result is a normal checkpoint: `lerobot-eval --policy.path=<output_dir>/pretrained_model` acts with the
+tuned weights whenever the env's task string is that instruction, and with generated weights for every other
+instruction.
 
-Nothing is written until the tuning is done: the checkpoint is then written into a staging folder this run creates
-(a hidden sibling of `--output_dir`) and renamed into place, so `--output_dir` either holds a complete checkpoint
-or does not exist. On SIGINT / SIGTERM the run stops, writes nothing and exits with 128 + the signal number; run
-the command again to start over. A non-finite loss or tuned weight stops it the same way, before anything is written.
+Nothing is written until the tuning is done: the checkpoint is then written into a staging folder this run
+creates (a hidden sibling of `--output_dir`) and renamed into place, so `--output_dir` either holds a complete
+checkpoint or does not exist. On SIGINT / SIGTERM the run stops, writes nothing and exits with 128 + the
+signal number; run the command again to start over. A non-finite loss or tuned weight stops it the same way,
+before anything is written.
 
     lerobot-hyper-adapt --policy.path=outputs/train/detach/checkpoints/last/pretrained_model \
         --dataset.repo_id=local/new_task --dataset.root=data/new_task --dataset.episodes='[0,1,2]' \
@@ -75,8 +78,8 @@ class AdaptConfig:
     steps: int = 1000
     batch_size: int = 32
     # "generated": start from the hypernetwork's weights for the instruction (the paper's Algorithm 2; for the
-    # monolithic baseline, its shared weights); "scratch": from a fresh default initialisation (the from-scratch
-    # baseline of the paper's Table 3).
+    # monolithic baseline, its shared weights); "scratch": from a fresh default initialisation (the
+    # from-scratch baseline of the paper's Table 3).
     initial_weights: str = "generated"
     seed: int = 1000
     num_workers: int = 0
@@ -101,7 +104,8 @@ def load_detach_policy(path: str, device: str | None) -> DetachPolicy:
     config = PreTrainedConfig.from_pretrained(path)
     if not isinstance(config, DetachConfig):
         raise ConfigError(
-            f"--policy.path={path} is a '{config.type}' checkpoint; lerobot-hyper-adapt needs a detach checkpoint."
+            f"--policy.path={path} is a '{config.type}' checkpoint; lerobot-hyper-adapt needs a detach "
+            "checkpoint."
         )
     if device:
         config.device = device
@@ -115,14 +119,17 @@ def resolve_instruction(cfg: AdaptConfig, dataset: LeRobotDataset) -> str:
     tasks = [task for task, row in dataset.meta.tasks.iterrows() if int(row["task_index"]) in task_indices]
     if len(tasks) != 1:
         raise ConfigError(
-            f"--instruction is required: the selected episodes have {len(tasks)} tasks {tasks[:5]}, expected one."
+            f"--instruction is required: the selected episodes have {len(tasks)} tasks {tasks[:5]}, expected "
+            "one."
         )
     return tasks[0]
 
 
 def _check_output_dir(out_dir: Path) -> None:
     if out_dir.exists():
-        raise FileExistsError(f"--output_dir={out_dir} exists; choose a new directory (nothing is overwritten).")
+        raise FileExistsError(
+            f"--output_dir={out_dir} exists; choose a new directory (nothing is overwritten)."
+        )
 
 
 def adapt(cfg: AdaptConfig) -> Path:
@@ -134,11 +141,16 @@ def adapt(cfg: AdaptConfig) -> Path:
     meta = LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision)
     check_dataset_features(policy.config, meta, "detach")
     dataset = LeRobotDataset(
-        cfg.dataset.repo_id, root=cfg.dataset.root, episodes=cfg.dataset.episodes,
-        delta_timestamps=resolve_delta_timestamps(policy.config, meta), revision=cfg.dataset.revision,
+        cfg.dataset.repo_id,
+        root=cfg.dataset.root,
+        episodes=cfg.dataset.episodes,
+        delta_timestamps=resolve_delta_timestamps(policy.config, meta),
+        revision=cfg.dataset.revision,
     )
     if len(dataset) == 0:
-        raise ConfigError(f"--dataset.episodes={cfg.dataset.episodes} selects no frame of {cfg.dataset.repo_id}.")
+        raise ConfigError(
+            f"--dataset.episodes={cfg.dataset.episodes} selects no frame of {cfg.dataset.repo_id}."
+        )
     instruction = resolve_instruction(cfg, dataset)
     loader = torch.utils.data.DataLoader(
         dataset, batch_size=cfg.batch_size, shuffle=True, num_workers=cfg.num_workers, drop_last=False
@@ -162,8 +174,11 @@ def adapt(cfg: AdaptConfig) -> Path:
     step, first_loss, last_loss = 0, None, None
 
     def interrupted(signum: int) -> str:
-        return (f"lerobot-hyper-adapt stopped at step {step} of {cfg.steps}; nothing was written ({out_dir} does not "
-                "exist). Run the same command again to start over.")
+        return (
+            f"lerobot-hyper-adapt stopped at step {step} of {cfg.steps}; nothing was written ({out_dir} does "
+            "not "
+            "exist). Run the same command again to start over."
+        )
 
     with stop_now(interrupted), tqdm(total=cfg.steps, desc=f"adapting to {instruction!r}") as progress:
         while step < cfg.steps:
@@ -183,8 +198,13 @@ def adapt(cfg: AdaptConfig) -> Path:
 
     policy.set_adapted_weights(instruction, weights)
     summary = {
-        **asdict(cfg), "output_dir": str(out_dir), "instruction": instruction, "num_frames": len(dataset),
-        "num_episodes": dataset.num_episodes, "first_loss": first_loss, "final_loss": last_loss,
+        **asdict(cfg),
+        "output_dir": str(out_dir),
+        "instruction": instruction,
+        "num_frames": len(dataset),
+        "num_episodes": dataset.num_episodes,
+        "first_loss": first_loss,
+        "final_loss": last_loss,
     }
     _check_output_dir(out_dir)  # again: another run may have written it meanwhile
     # A staging folder this run creates (its name is unique), renamed into place once complete; signals wait.
@@ -202,7 +222,8 @@ def adapt(cfg: AdaptConfig) -> Path:
             shutil.rmtree(staging)
             raise
     print(
-        f"Adapted {instruction!r} on {dataset.num_episodes} episodes ({len(dataset)} frames), {cfg.steps} steps: "
+        f"Adapted {instruction!r} on {dataset.num_episodes} episodes ({len(dataset)} frames), {cfg.steps} "
+        "steps: "
         f"loss {first_loss:.4f} -> {last_loss:.4f}. Checkpoint: {out_dir / PRETRAINED_MODEL_DIR}"
     )
     return out_dir / PRETRAINED_MODEL_DIR

@@ -1,9 +1,9 @@
 """Configuration of DeTaCH (Decoupling Tasks and Control via a meta-gradient Hypernetwork).
 
-Defaults follow the paper (../shared/papers/detach.txt, §3.2, Appendix A.4, A.7.2, A.9): a frozen T5-small text
-encoder, a ResNet-18 visual encoder per camera, a 5-hidden-layer MLP target policy of width 320 (~0.57M generated
-parameters), a 4-layer Weight Initialisation Network and T=3 refinement steps with 128-d tokens and 4 heads, AdamW
-at 1e-4 with weight decay 1e-4 and a cosine schedule.
+Defaults follow the paper (../shared/papers/detach.txt, §3.2, Appendix A.4, A.7.2, A.9): a frozen T5-small
+text encoder, a ResNet-18 visual encoder per camera, a 5-hidden-layer MLP target policy of width 320 (~0.57M
+generated parameters), a 4-layer Weight Initialisation Network and T=3 refinement steps with 128-d tokens and
+4 heads, AdamW at 1e-4 with weight decay 1e-4 and a cosine schedule.
 """
 
 from dataclasses import dataclass, field
@@ -16,8 +16,9 @@ from lerobot_hyper.optim_presets import AdamWCosinePresets
 from lerobot_hyper.target_mlp import ACTIVATIONS
 from lerobot_hyper.text_encoders import DEFAULT_TEXT_ENCODER
 
-# "detach": WIN + refinement; "hyperzero": a direct MLP generator (the simple hypernetwork baseline); "monolithic":
-# no hypernetwork, one shared MLP whose input is [observation features ; pooled instruction embedding].
+# "detach": WIN + refinement; "hyperzero": a direct MLP generator (the simple hypernetwork baseline);
+# "monolithic": no hypernetwork, one shared MLP whose input is [observation features ; pooled instruction
+# embedding].
 HYPERNETWORKS = ("detach", "hyperzero", "monolithic")
 # tau_0 of the refinement steps (hypernetwork_detach.RefinementStep).
 INPUT_ACTIVATIONS = ("algorithm1", "input_neurons")
@@ -40,12 +41,13 @@ class DetachConfig(AdamWCosinePresets, PreTrainedConfig):
     )
 
     # Observation encoder (trained with the hypernetwork; sees observations only, never language)
-    # Cameras to use, by feature key (e.g. ["observation.images.image"], the agent view only, as the paper's clean
-    # protocol); None: every camera of the dataset / env.
+    # Cameras to use, by feature key (e.g. ["observation.images.image"], the agent view only, as the paper's
+    # clean protocol); None: every camera of the dataset / env.
     camera_keys: list[str] | None = None
     image_size: int = 128
     vision_backbone: str = "resnet18"
-    # e.g. "ResNet18_Weights.IMAGENET1K_V1" (downloads once; the paper uses ImageNet weights). None: from scratch.
+    # e.g. "ResNet18_Weights.IMAGENET1K_V1" (downloads once; the paper uses ImageNet weights). None: from
+    # scratch.
     pretrained_backbone_weights: str | None = None
     # GroupNorm instead of BatchNorm when training from scratch (as LeRobot's Diffusion Policy does).
     use_group_norm: bool = True
@@ -53,7 +55,8 @@ class DetachConfig(AdamWCosinePresets, PreTrainedConfig):
     # Frozen text encoder: a transformers id or local path, or "minilm" for the offline all-MiniLM-L6-v2.
     text_encoder: str = DEFAULT_TEXT_ENCODER
     text_max_length: int = 32
-    # The Hub commit of the text encoder; None: the default branch, resolved and recorded here at construction.
+    # The Hub commit of the text encoder; None: the default branch, resolved and recorded here at
+    # construction.
     text_encoder_revision: str | None = None
 
     # Target policy: an MLP from observation features to an action chunk; all of its weights are generated.
@@ -65,8 +68,8 @@ class DetachConfig(AdamWCosinePresets, PreTrainedConfig):
     hypernetwork: str = "detach"
     use_win: bool = True  # False: learned shared initial weights (the paper's "w/o WIN" ablation)
     num_refinement_steps: int = 3  # 0: WIN only (the paper's "WIN only" ablation)
-    # tau_0: "algorithm1" = CrossAttn(e_l, omega_1, learnable) as in the paper's Algorithm 1; "input_neurons" = one
-    # learned query per input neuron attending to the instruction.
+    # tau_0: "algorithm1" = CrossAttn(e_l, omega_1, learnable) as in the paper's Algorithm 1; "input_neurons"
+    # = one learned query per input neuron attending to the instruction.
     input_activation: str = "algorithm1"
     token_dim: int = 128
     num_heads: int = 4
@@ -74,8 +77,9 @@ class DetachConfig(AdamWCosinePresets, PreTrainedConfig):
     ffn_mult: int = 2
     hyperzero_hidden_dim: int = 48
     hyperzero_num_layers: int = 5
-    # Training generates the batch's distinct instructions in chunks of at most this many, each under activation
-    # checkpointing, so memory stays bounded however many instructions a batch holds (None: one chunk).
+    # Training generates the batch's distinct instructions in chunks of at most this many, each under
+    # activation checkpointing, so memory stays bounded however many instructions a batch holds (None: one
+    # chunk).
     max_instructions_per_chunk: int | None = 8
 
     # Instructions whose target weights were tuned by `lerobot-hyper-adapt`; their weights are stored in the
@@ -108,11 +112,15 @@ class DetachConfig(AdamWCosinePresets, PreTrainedConfig):
                 f"n_action_steps={self.n_action_steps} must be <= chunk_size={self.chunk_size}."
             )
         if self.n_obs_steps != 1:
-            raise ConfigError(f"n_obs_steps={self.n_obs_steps}: detach uses the current observation only (1).")
+            raise ConfigError(
+                f"n_obs_steps={self.n_obs_steps}: detach uses the current observation only (1)."
+            )
         if self.hypernetwork not in HYPERNETWORKS:
             raise ConfigError(f"hypernetwork='{self.hypernetwork}': expected one of {HYPERNETWORKS}.")
         if self.target_activation not in ACTIVATIONS:
-            raise ConfigError(f"target_activation='{self.target_activation}': expected one of {sorted(ACTIVATIONS)}.")
+            raise ConfigError(
+                f"target_activation='{self.target_activation}': expected one of {sorted(ACTIVATIONS)}."
+            )
         if self.loss not in ("mse", "l1"):
             raise ConfigError(f"loss='{self.loss}': expected 'mse' or 'l1'.")
         if self.num_refinement_steps < 0:
@@ -120,15 +128,20 @@ class DetachConfig(AdamWCosinePresets, PreTrainedConfig):
         if self.token_dim % self.num_heads:
             raise ConfigError(f"token_dim={self.token_dim} must be divisible by num_heads={self.num_heads}.")
         if self.input_activation not in INPUT_ACTIVATIONS:
-            raise ConfigError(f"input_activation='{self.input_activation}': expected one of {INPUT_ACTIVATIONS}.")
+            raise ConfigError(
+                f"input_activation='{self.input_activation}': expected one of {INPUT_ACTIVATIONS}."
+            )
         if self.hypernetwork != "detach" and not self.use_win:
             raise ConfigError("use_win=false is an ablation of hypernetwork='detach' only.")
         if self.max_instructions_per_chunk is not None and self.max_instructions_per_chunk < 1:
             raise ConfigError(
-                f"max_instructions_per_chunk={self.max_instructions_per_chunk} must be >= 1 (or None: one chunk)."
+                f"max_instructions_per_chunk={self.max_instructions_per_chunk} must be >= 1 (or None: one "
+                "chunk)."
             )
         if not self.use_win and self.num_refinement_steps == 0:
-            raise ConfigError("use_win=false with num_refinement_steps=0 would ignore the instruction entirely.")
+            raise ConfigError(
+                "use_win=false with num_refinement_steps=0 would ignore the instruction entirely."
+            )
         if self.train_paraphrases_per_batch is not None:
             if self.train_paraphrases is None:
                 raise ConfigError(
@@ -147,8 +160,10 @@ class DetachConfig(AdamWCosinePresets, PreTrainedConfig):
             cameras = {k for k, f in self.input_features.items() if f.type is FeatureType.VISUAL}
             unknown = sorted(set(self.camera_keys) - cameras)
             if unknown:
-                raise ConfigError(f"camera_keys={self.camera_keys}: {unknown} are not cameras of the input features "
-                                 f"(cameras: {sorted(cameras)}).")
+                raise ConfigError(
+                    f"camera_keys={self.camera_keys}: {unknown} are not cameras of the input features "
+                    f"(cameras: {sorted(cameras)})."
+                )
             self.input_features = {
                 k: f
                 for k, f in self.input_features.items()
@@ -176,8 +191,8 @@ class DetachConfig(AdamWCosinePresets, PreTrainedConfig):
 
     @property
     def action_delta_indices(self) -> list[int] | None:
-        # One action per frame needs no temporal query: LeRobotDataset then reads each frame's own action, about 5x
-        # faster per sample than a one-step delta query (the batch's action is then (B, action_dim)).
+        # One action per frame needs no temporal query: LeRobotDataset then reads each frame's own action,
+        # about 5x faster per sample than a one-step delta query (the batch's action is then (B, action_dim)).
         return list(range(self.chunk_size)) if self.chunk_size > 1 else None
 
     @property

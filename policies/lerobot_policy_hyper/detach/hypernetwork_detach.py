@@ -2,8 +2,9 @@
 
 Parameters of every target layer are tokenised row-wise (one token per output neuron, from [W_i[j] | b_i[j]]);
 activations are tokenised per neuron. One refinement step simulates a forward pass (parameter tokens query the
-previous layer's activations), a backward pass (Jacobian estimates and a chain rule, all cross-attention), turns the
-pseudo-gradient tokens into row updates with a meta-network MLP, and adds them to the weights (Algorithm 1).
+previous layer's activations), a backward pass (Jacobian estimates and a chain rule, all cross-attention),
+turns the pseudo-gradient tokens into row updates with a meta-network MLP, and adds them to the weights
+(Algorithm 1).
 """
 
 import math
@@ -23,25 +24,31 @@ def _mlp(in_dim: int, hidden: int, out_dim: int) -> nn.Sequential:
 
 
 def _row_queries(shape: MLPShape, dim: int) -> nn.ParameterList:
-    """One learnable query per output row of every layer, drawn i.i.d. N(0, 1): near-orthogonal from the start.
+    """One learnable query per output row of every layer, drawn i.i.d. N(0, 1): near-orthogonal from the
+    start.
 
     Position codes that neighbouring rows share most dimensions of would make every row token (and so every
     generated row) nearly the same vector, i.e. rank-1 weight matrices that train poorly.
     """
-    return nn.ParameterList(nn.Parameter(torch.randn(shape.layer(i)[1], dim)) for i in range(shape.num_layers))
+    return nn.ParameterList(
+        nn.Parameter(torch.randn(shape.layer(i)[1], dim)) for i in range(shape.num_layers)
+    )
 
 
 class RowHead(nn.Module):
-    """Token (dim) -> one generated row [W_row | b_row], as `multiplier * Linear(token)` with multiplier 1 / dim.
+    """Token (dim) -> one generated row [W_row | b_row], as `multiplier * Linear(token)` with multiplier 1 /
+    dim.
 
-    Adam moves every weight of a linear head by about the learning rate per step, whatever its gradient's size, so
-    a plain head would change each generated weight by about lr * dim * |token| per step: relative to the small
-    weights of an MLP (~ sqrt(2 / fan_in)), tens of times faster than a weight trained directly, which wrecks the
-    generated MLP within a few steps at ordinary learning rates. The 1 / dim output multiplier (its initialisation
-    scaled up to match) brings a generated weight's step back to about the learning rate.
+    Adam moves every weight of a linear head by about the learning rate per step, whatever its gradient's
+    size, so a plain head would change each generated weight by about lr * dim * |token| per step: relative to
+    the small weights of an MLP (~ sqrt(2 / fan_in)), tens of times faster than a weight trained directly,
+    which wrecks the generated MLP within a few steps at ordinary learning rates. The 1 / dim output
+    multiplier (its initialisation scaled up to match) brings a generated weight's step back to about the
+    learning rate.
 
-    `init_std`: the generated weights' standard deviation at initialisation for unit-variance tokens (hyperfan-in:
-    sqrt(gain / fan_in)); None initialises the head to zero (a refinement step that starts as the identity).
+    `init_std`: the generated weights' standard deviation at initialisation for unit-variance tokens
+    (hyperfan-in: sqrt(gain / fan_in)); None initialises the head to zero (a refinement step that starts as
+    the identity).
     """
 
     def __init__(self, dim: int, fan_in: int, init_std: float | None):
@@ -60,7 +67,8 @@ class RowHead(nn.Module):
 
 
 class WeightInitNetwork(nn.Module):
-    """theta^0 = WIN(e_l): a transformer over row query tokens with cross-attention to the instruction tokens."""
+    """theta^0 = WIN(e_l): a transformer over row query tokens with cross-attention to the instruction
+    tokens."""
 
     def __init__(self, config: DetachConfig, shape: MLPShape, text_dim: int):
         super().__init__()
@@ -69,7 +77,11 @@ class WeightInitNetwork(nn.Module):
         self.text_proj = nn.Linear(text_dim, dim)
         self.row_queries = _row_queries(shape, dim)
         layer = nn.TransformerDecoderLayer(
-            dim, config.num_heads, dim_feedforward=config.ffn_mult * dim, dropout=0.0, batch_first=True,
+            dim,
+            config.num_heads,
+            dim_feedforward=config.ffn_mult * dim,
+            dropout=0.0,
+            batch_first=True,
             norm_first=True,
         )
         self.decoder = nn.TransformerDecoder(layer, config.win_num_layers, norm=nn.LayerNorm(dim))
@@ -104,9 +116,11 @@ class RefinementStep(nn.Module):
     """One simulated optimisation step: forward simulator, backward simulator and meta-network (Eqs. 11-13).
 
     tau_0, the activation tokens the forward simulation starts from (Algorithm 1, line 6), is by default
-    CrossAttn(e_l, omega_1, learnable): the instruction tokens query the first layer's row tokens and read learned
-    per-row values, so tau_0 depends on the task and on the current weights (one token per instruction token).
-    `input_activation="input_neurons"` instead lets one learned query per input neuron attend to the instruction.
+    CrossAttn(e_l, omega_1, learnable): the instruction tokens query the first layer's row tokens and read
+    learned per-row values, so tau_0 depends on the task and on the current weights (one token per instruction
+    token).
+    `input_activation="input_neurons"` instead lets one learned query per input neuron attend to the
+    instruction.
     """
 
     def __init__(self, config: DetachConfig, shape: MLPShape):
@@ -116,7 +130,9 @@ class RefinementStep(nn.Module):
         dim = config.token_dim
 
         def block(separate_values: bool = False) -> CrossAttentionBlock:
-            return CrossAttentionBlock(dim, config.num_heads, config.ffn_mult, separate_values=separate_values)
+            return CrossAttentionBlock(
+                dim, config.num_heads, config.ffn_mult, separate_values=separate_values
+            )
 
         if self.input_activation_mode == "algorithm1":
             self.input_activation = block(separate_values=True)  # tau_0 = CrossAttn(e_l, omega_1, learnable)
@@ -131,10 +147,12 @@ class RefinementStep(nn.Module):
         self.chain_rule = block()  # dL/dz_{i-1} from dL/dz_i and dz_i/dz_{i-1}
         self.parameter_gradient = block()  # grad omega_i = CrossAttn(dL/dz_i, dz_i/dtheta_i)
         self.layer_codes = nn.Parameter(sinusoidal_positions(shape.num_layers, dim))
-        # Meta-network: pseudo-gradient row tokens -> row updates (normalised tokens, an MLP, a RowHead whose zero
-        # initialisation makes a fresh step the identity).
+        # Meta-network: pseudo-gradient row tokens -> row updates (normalised tokens, an MLP, a RowHead whose
+        # zero initialisation makes a fresh step the identity).
         self.update_heads = nn.ModuleList(
-            nn.Sequential(nn.LayerNorm(dim), nn.Linear(dim, dim), nn.GELU(), RowHead(dim, shape.layer(i)[0], None))
+            nn.Sequential(
+                nn.LayerNorm(dim), nn.Linear(dim, dim), nn.GELU(), RowHead(dim, shape.layer(i)[0], None)
+            )
             for i in range(shape.num_layers)
         )
 
@@ -156,7 +174,9 @@ class RefinementStep(nn.Module):
         # Forward simulation: activations of every layer, as neuron tokens.
         tau0, tau0_padding = self._initial_activation(omega[0], text_tokens, text_padding)
         tau = [tau0]
-        padding = [tau0_padding] + [None] * n  # tau_i for i > 0 has one token per row of layer i: never padded
+        padding = [tau0_padding] + [
+            None
+        ] * n  # tau_i for i > 0 has one token per row of layer i: never padded
         for i in range(n):
             tau.append(self.forward_sim(omega[i], tau[i], padding[i]))
         # Backward simulation, output to input.
@@ -179,13 +199,16 @@ class DetachHypernetwork(nn.Module):
     def __init__(self, config: DetachConfig, shape: MLPShape, text_dim: int):
         super().__init__()
         self.shape = shape
-        self.initial = WeightInitNetwork(config, shape, text_dim) if config.use_win else SharedInitialWeights(shape)
+        self.initial = (
+            WeightInitNetwork(config, shape, text_dim) if config.use_win else SharedInitialWeights(shape)
+        )
         self.steps = nn.ModuleList(RefinementStep(config, shape) for _ in range(config.num_refinement_steps))
         if config.num_refinement_steps:
             self.text_proj = nn.Linear(text_dim, config.token_dim)
             # Row tokeniser (MLP encoder per layer), shared by all steps: the parameter space is the same.
             self.row_encoders = nn.ModuleList(
-                _mlp(shape.layer(i)[0] + 1, config.token_dim, config.token_dim) for i in range(shape.num_layers)
+                _mlp(shape.layer(i)[0] + 1, config.token_dim, config.token_dim)
+                for i in range(shape.num_layers)
             )
 
     def forward(self, text: EncodedText) -> GeneratedWeights:
@@ -234,9 +257,9 @@ class HyperZeroGenerator(nn.Module):
 class MonolithicWeights(nn.Module):
     """The monolithic baseline: one set of target-MLP weights for every instruction (nothing is generated).
 
-    The instruction enters the MLP as an input instead (the policy concatenates the pooled frozen text embedding to
-    the observation features), so language and observations are fused in shared weights: the task-state entangled
-    design DeTaCH is compared against, at the same width and depth.
+    The instruction enters the MLP as an input instead (the policy concatenates the pooled frozen text
+    embedding to the observation features), so language and observations are fused in shared weights: the
+    task-state entangled design DeTaCH is compared against, at the same width and depth.
     """
 
     def __init__(self, shape: MLPShape):

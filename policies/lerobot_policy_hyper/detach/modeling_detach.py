@@ -47,8 +47,11 @@ class DetachPolicy(ModelCardHooks, StrictCheckpoints, PreTrainedPolicy):
         config.validate_features()
         self.config = config
         self.observation_encoder = ObservationEncoder(
-            config.input_features, config.image_size, config.vision_backbone,
-            config.pretrained_backbone_weights, config.use_group_norm,
+            config.input_features,
+            config.image_size,
+            config.vision_backbone,
+            config.pretrained_backbone_weights,
+            config.use_group_norm,
         )
         self.action_dim = config.action_feature.shape[0]
         encoder = FrozenTextEncoder(config.text_encoder, config.text_max_length, config.text_encoder_revision)
@@ -58,7 +61,9 @@ class DetachPolicy(ModelCardHooks, StrictCheckpoints, PreTrainedPolicy):
         self.instruction_as_input = config.hypernetwork == "monolithic"
         self.target_shape = MLPShape.build(
             self.observation_encoder.feature_dim + (encoder.dim if self.instruction_as_input else 0),
-            config.target_hidden_dim, config.target_num_hidden_layers, config.chunk_size * self.action_dim,
+            config.target_hidden_dim,
+            config.target_num_hidden_layers,
+            config.chunk_size * self.action_dim,
         )
         self.hypernetwork = self._build_hypernetwork(encoder.dim)
         # Tuned target weights of adapted instructions (filled by lerobot-hyper-adapt, restored by load).
@@ -104,8 +109,8 @@ class DetachPolicy(ModelCardHooks, StrictCheckpoints, PreTrainedPolicy):
 
     # ---- weights -------------------------------------------------------------------------------------------
     def generate_weights(self, instructions: list[str]) -> GeneratedWeights:
-        """Target weights for distinct instructions, (U, out, in + 1) per layer, differentiable (the monolithic
-        baseline: its one shared set, (1, out, in + 1))."""
+        """Target weights for distinct instructions, (U, out, in + 1) per layer, differentiable (the
+        monolithic baseline: its one shared set, (1, out, in + 1))."""
         text = self.text_features(instructions, self._device)
         if self.instruction_as_input:
             return self.hypernetwork(text)  # one shared set: nothing is generated per instruction
@@ -169,7 +174,8 @@ class DetachPolicy(ModelCardHooks, StrictCheckpoints, PreTrainedPolicy):
     def action_chunk(
         self, batch: dict[str, Tensor], weights: GeneratedWeights, instructions: list[str], group: Tensor
     ) -> Tensor:
-        """(B, chunk_size, action_dim): sample k runs the target MLP `weights[group[k]]` on its observation."""
+        """(B, chunk_size, action_dim): sample k runs the target MLP `weights[group[k]]` on its
+        observation."""
         features = self.observation_encoder(batch)
         if self.instruction_as_input:
             instruction = self.text_features(instructions, features.device).pooled()
@@ -209,12 +215,14 @@ class DetachPolicy(ModelCardHooks, StrictCheckpoints, PreTrainedPolicy):
             "n_instructions": len(instructions),
         }
 
-    # ---- Hub and LeRobot's PEFT flow ------------------------------------------------------------------------
+    # ---- Hub and LeRobot's PEFT flow
+    # ------------------------------------------------------------------------
     def model_card_fields(self) -> dict:
         return {"num_generated_parameters": self.target_shape.num_parameters}
 
     def _get_default_peft_targets(self) -> dict:
-        """LeRobot's `--peft` flow (`lerobot-train --policy.path=<detach checkpoint> --peft.method_type=LORA`): LoRA
+        """LeRobot's `--peft` flow (`lerobot-train --policy.path=<detach checkpoint>
+        --peft.method_type=LORA`): LoRA
         on the feed-forward layers of the hypernetwork, the layers Hyper-LoRA adapts on a detach base."""
         return {"target_modules": DEFAULT_LORA_TARGETS[self.name].pattern, "modules_to_save": []}
 
@@ -222,7 +230,9 @@ class DetachPolicy(ModelCardHooks, StrictCheckpoints, PreTrainedPolicy):
 def action_loss(predicted: Tensor, batch: dict[str, Tensor], kind: str) -> Tensor:
     """Per-sample behaviour-cloning loss over the chunk, ignoring padded steps past the episode end."""
     if ACTION not in batch:
-        raise KeyError(f"The training batch has no '{ACTION}'; detach learns from demonstrations with actions.")
+        raise KeyError(
+            f"The training batch has no '{ACTION}'; detach learns from demonstrations with actions."
+        )
     target = batch[ACTION]
     check_finite(ACTION, target, "actions")
     if target.dim() == 2:  # chunk_size 1: the dataset gives each frame's action without a chunk axis

@@ -2,9 +2,10 @@
 
 h = phi(tau_n) embeds the first n steps (states and actions) of a trajectory, v = psi(tau_hat) the M states at
 its end: the post-success states, where the episode ran on past success (`lerobot-hyper-zoo` rollouts, demos
-recorded with `--post_success_steps`), else the states reaching its end. A learned bilinear similarity W scores
-every (h_i, v_j) pair of a batch; cross-entropy on the diagonal is Eq. 2. The generator is conditioned on the
-behaviour embedding tau_e = (h, v), as the paper defines it, or on h alone, as the authors' code (`traj` embeddings).
+recorded with `--post_success_steps`), else the states reaching its end. A learned bilinear similarity W
+scores every (h_i, v_j) pair of a batch; cross-entropy on the diagonal is Eq. 2. The generator is conditioned
+on the behaviour embedding tau_e = (h, v), as the paper defines it, or on h alone, as the authors' code
+(`traj` embeddings).
 """
 
 import torch
@@ -13,20 +14,26 @@ from torch import Tensor, nn
 
 
 class BehaviourEmbedding(nn.Module):
-    def __init__(self, trajectory_dim: int, final_dim: int, embedding_dim: int, hidden_dim: int,
-                 final_hidden_dim: int):
+    def __init__(
+        self, trajectory_dim: int, final_dim: int, embedding_dim: int, hidden_dim: int, final_hidden_dim: int
+    ):
         super().__init__()
         self.trajectory_net = nn.Sequential(
-            nn.Linear(trajectory_dim, hidden_dim), nn.ReLU(),
-            nn.Linear(hidden_dim, hidden_dim), nn.ReLU(),
+            nn.Linear(trajectory_dim, hidden_dim),
+            nn.ReLU(),
+            nn.Linear(hidden_dim, hidden_dim),
+            nn.ReLU(),
             nn.Linear(hidden_dim, embedding_dim),
         )
         self.final_states_net = nn.Sequential(
-            nn.Linear(final_dim, final_hidden_dim), nn.LayerNorm(final_hidden_dim), nn.Tanh(),
+            nn.Linear(final_dim, final_hidden_dim),
+            nn.LayerNorm(final_hidden_dim),
+            nn.Tanh(),
             nn.Linear(final_hidden_dim, embedding_dim),
         )
         self.similarity = nn.Parameter(torch.rand(embedding_dim, embedding_dim))
-        # Standardisation of the inputs (fitted on the training episodes, kept for prompt demos at evaluation).
+        # Standardisation of the inputs (fitted on the training episodes, kept for prompt demos at
+        # evaluation).
         self.register_buffer("trajectory_mean", torch.zeros(trajectory_dim))
         self.register_buffer("trajectory_std", torch.ones(trajectory_dim))
         self.register_buffer("final_mean", torch.zeros(final_dim))

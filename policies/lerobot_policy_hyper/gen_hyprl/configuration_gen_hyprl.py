@@ -2,20 +2,22 @@
 jayaramreddy10/gen-hyprl_code; its data pipeline is Make-An-Agent's, Liang et al. 2024).
 
 Defaults are the paper's (the Meta-World setting), and the authors' values where the paper gives none:
-Make-An-Agent's parameter autoencoder (one 1024-d token per parameter chunk, chunks split after the first layer ->
-a 2 x 1024 latent, lambda = 1e3, Eq. 1) and behaviour embedding (h and v 128-d, hidden 1024, contrastive, Eq. 2);
-every zoo policy paired with the behaviour embedding of its own rollouts, the condition tau_e = (h, v);
-HypLatent exactly Eqs. 3-5 (a 128-d noise, the MLP U-Net generator 1024-512-256 with dropout 0.1, a
-1024-1024-512 discriminator, Q a 2-layer MLP, lambda_reg = 1e3, Adam 2e-4 with betas (0.5, 0.999), 2 generator steps
-per discriminator step); HypFormer with L = 8 samples, 256-d tokens, 128 heads, lambda_sim = lambda_res = lambda_c
-= 1e3 (Eqs. 6-9). For Cheetah-Vel the paper uses a 4-d noise and the target velocity as the condition
-(`--policy.noise_dim=4 --policy.condition=task_parameter`).
+Make-An-Agent's parameter autoencoder (one 1024-d token per parameter chunk, chunks split after the first
+layer -> a 2 x 1024 latent, lambda = 1e3, Eq. 1) and behaviour embedding (h and v 128-d, hidden 1024,
+contrastive, Eq. 2); every zoo policy paired with the behaviour embedding of its own rollouts, the condition
+tau_e = (h, v); HypLatent exactly Eqs. 3-5 (a 128-d noise, the MLP U-Net generator 1024-512-256 with dropout
+0.1, a 1024-1024-512 discriminator, Q a 2-layer MLP, lambda_reg = 1e3, Adam 2e-4 with betas (0.5, 0.999), 2
+generator steps per discriminator step); HypFormer with L = 8 samples, 256-d tokens, 128 heads, lambda_sim =
+lambda_res = lambda_c = 1e3 (Eqs. 6-9). For Cheetah-Vel the paper uses a 4-d noise and the target velocity as
+the condition (`--policy.noise_dim=4 --policy.condition=task_parameter`).
 
 Deviations, each a named switch (ablation rows of the recipes):
-- `generator_reconstruction_weight=1000`: the authors' code adds 1e3 * MSE(generated latent, the paired policy's
+- `generator_reconstruction_weight=1000`: the authors' code adds 1e3 * MSE(generated latent, the paired
+policy's
   latent) to the generator's loss (Eq. 3 has no such term);
 - `behaviour_condition=trajectory`: the condition is h alone, as the authors' code (`traj` embeddings);
-- `pairing=task`: each training episode (e.g. an expert demo) is paired with a random zoo policy of its task, for
+- `pairing=task`: each training episode (e.g. an expert demo) is paired with a random zoo policy of its task,
+for
   zoos without rollouts (no simulator, e.g. LIBERO behaviour-cloning zoos);
 - `residue_loss=smooth_l1`: the authors' code's Eq. 7.
 """
@@ -34,8 +36,8 @@ STAGES = ("autoencoder", "embedding", "hyplatent", "hypformer")
 CONDITIONS = ("behaviour", "task_parameter")
 # tau_e = (h, v) (paper Eq. 2) or h = phi(tau_n) alone (authors' code).
 BEHAVIOUR_CONDITIONS = ("trajectory_and_post_success", "trajectory")
-# A training sample: a zoo policy and the behaviour of its own rollout (paper, Make-An-Agent), or an episode of
-# the dataset and a random zoo policy of the episode's task.
+# A training sample: a zoo policy and the behaviour of its own rollout (paper, Make-An-Agent), or an episode
+# of the dataset and a random zoo policy of the episode's task.
 PAIRINGS = ("own_rollout", "task")
 RESIDUE_LOSSES = ("mse", "smooth_l1")
 
@@ -46,20 +48,23 @@ class GenHypRLConfig(PreTrainedConfig):
     # What this lerobot-train run trains; each later stage starts from the previous stage's checkpoint
     # (--policy.path=<previous run>/checkpoints/last/pretrained_model --policy.stage=<next>).
     stage: str = "autoencoder"
-    # The policy zoo (a lerobot-hyper-zoo folder or a Hub dataset repo id). Training reads it; acting does not.
+    # The policy zoo (a lerobot-hyper-zoo folder or a Hub dataset repo id). Training reads it; acting does
+    # not.
     zoo_path: str | None = None
     zoo_revision: str | None = None
     # The zoo's fixed policy architecture; copied from the zoo when a run starts from scratch.
     zoo_architecture: ZooArchitecture | None = None
-    # What conditions the generator: "behaviour" (behaviour embedding of the dataset's trajectories, Meta-World)
-    # or "task_parameter" (the zoo's task parameter, e.g. Cheetah-Vel's target velocity).
+    # What conditions the generator: "behaviour" (behaviour embedding of the dataset's trajectories,
+    # Meta-World) or "task_parameter" (the zoo's task parameter, e.g. Cheetah-Vel's target velocity).
     condition: str = "behaviour"
-    # condition=behaviour: "trajectory_and_post_success" (tau_e = (h, v), paper Eq. 2) or "trajectory" (h only).
+    # condition=behaviour: "trajectory_and_post_success" (tau_e = (h, v), paper Eq. 2) or "trajectory" (h
+    # only).
     behaviour_condition: str = "trajectory_and_post_success"
-    # "own_rollout": each dataset episode is a rollout of one zoo policy (the zoo's `rollouts` dataset) and trains
-    # with that policy; "task": with a random zoo policy of the episode's task (datasets of demos).
+    # "own_rollout": each dataset episode is a rollout of one zoo policy (the zoo's `rollouts` dataset) and
+    # trains with that policy; "task": with a random zoo policy of the episode's task (datasets of demos).
     pairing: str = "own_rollout"
-    # Regex with one group reading the task parameter from an unseen instruction; copied from the zoo if unset.
+    # Regex with one group reading the task parameter from an unseen instruction; copied from the zoo if
+    # unset.
     task_parameter_pattern: str | None = None
 
     # Decoded policies standardise their own inputs (statistics stored with the zoo), so LeRobot's normaliser
@@ -87,8 +92,9 @@ class GenHypRLConfig(PreTrainedConfig):
     # Flat observations the embedding reads; None: every state / environment-state input of the dataset.
     embedding_state_keys: list[str] | None = None
     embedding_trajectory_steps: int = 20  # n: first frames of tau_n
-    # M: last frames of an episode, tau_hat: the post-success states of zoo rollouts (lerobot-hyper-zoo records
-    # --post_success_steps after success) and of demos recorded with --post_success_steps (Make-An-Agent: 3 x 39).
+    # M: last frames of an episode, tau_hat: the post-success states of zoo rollouts (lerobot-hyper-zoo
+    # records --post_success_steps after success) and of demos recorded with --post_success_steps
+    # (Make-An-Agent: 3 x 39).
     embedding_final_steps: int = 3
     embedding_dim: int = 128
     embedding_hidden_dim: int = 1024
@@ -105,8 +111,8 @@ class GenHypRLConfig(PreTrainedConfig):
     auxiliary_hidden_dims: list[int] = field(default_factory=lambda: [256])
     real_label_noise: tuple[float, float] = (0.01, 0.2)
     generator_label_noise: tuple[float, float] = (0.01, 0.3)
-    # Weight of MSE(generated latent, the paired policy's latent) in the generator's loss: 0 is Eq. 3 as the paper
-    # writes it; the authors' code uses 1e3.
+    # Weight of MSE(generated latent, the paired policy's latent) in the generator's loss: 0 is Eq. 3 as the
+    # paper writes it; the authors' code uses 1e3.
     generator_reconstruction_weight: float = 0.0
     auxiliary_loss_weight: float = 1e3  # lambda_reg of Eq. 5
     generator_steps_per_discriminator_step: int = 2
@@ -135,9 +141,9 @@ class GenHypRLConfig(PreTrainedConfig):
     num_sampled_policies: int = 1
     sampling_seed: int = 0
     # Demos of the evaluated tasks (condition=behaviour): sampled policy k of a task is conditioned on the
-    # behaviour embedding of the task's episode k mod E (E episodes of it), as Make-An-Agent generates one policy
-    # per trajectory. Required for unseen tasks; seen tasks without episodes here use their stored condition (the
-    # mean over their training episodes).
+    # behaviour embedding of the task's episode k mod E (E episodes of it), as Make-An-Agent generates one
+    # policy per trajectory. Required for unseen tasks; seen tasks without episodes here use their stored
+    # condition (the mean over their training episodes).
     prompt_dataset_repo_id: str | None = None
     prompt_dataset_root: str | None = None
 
@@ -146,29 +152,44 @@ class GenHypRLConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        choices = {"stage": (self.stage, STAGES), "condition": (self.condition, CONDITIONS),
-                   "behaviour_condition": (self.behaviour_condition, BEHAVIOUR_CONDITIONS),
-                   "pairing": (self.pairing, PAIRINGS), "residue_loss": (self.residue_loss, RESIDUE_LOSSES)}
+        choices = {
+            "stage": (self.stage, STAGES),
+            "condition": (self.condition, CONDITIONS),
+            "behaviour_condition": (self.behaviour_condition, BEHAVIOUR_CONDITIONS),
+            "pairing": (self.pairing, PAIRINGS),
+            "residue_loss": (self.residue_loss, RESIDUE_LOSSES),
+        }
         for name, (value, allowed) in choices.items():
             if value not in allowed:
                 raise ConfigError(f"--policy.{name}={value!r}: expected one of {allowed}.")
         if self.stage == "embedding" and self.condition != "behaviour":
-            raise ConfigError("--policy.stage=embedding trains behaviour embeddings: it needs condition='behaviour'.")
-        positive = {"num_sampled_policies": self.num_sampled_policies, "num_latent_samples": self.num_latent_samples,
-                    "noise_dim": self.noise_dim, "embedding_trajectory_steps": self.embedding_trajectory_steps,
-                    "embedding_final_steps": self.embedding_final_steps, "autoencoder_depth": self.autoencoder_depth,
-                    "generator_steps_per_discriminator_step": self.generator_steps_per_discriminator_step}
+            raise ConfigError(
+                "--policy.stage=embedding trains behaviour embeddings: it needs condition='behaviour'."
+            )
+        positive = {
+            "num_sampled_policies": self.num_sampled_policies,
+            "num_latent_samples": self.num_latent_samples,
+            "noise_dim": self.noise_dim,
+            "embedding_trajectory_steps": self.embedding_trajectory_steps,
+            "embedding_final_steps": self.embedding_final_steps,
+            "autoencoder_depth": self.autoencoder_depth,
+            "generator_steps_per_discriminator_step": self.generator_steps_per_discriminator_step,
+        }
         for name, value in positive.items():
             if value < 1:
                 raise ConfigError(f"--policy.{name}={value} must be >= 1.")
         if self.hypformer_dim % self.hypformer_num_heads:
-            raise ConfigError(f"hypformer_dim={self.hypformer_dim} must be divisible by "
-                             f"hypformer_num_heads={self.hypformer_num_heads}.")
+            raise ConfigError(
+                f"hypformer_dim={self.hypformer_dim} must be divisible by "
+                f"hypformer_num_heads={self.hypformer_num_heads}."
+            )
         if not self.generator_hidden_dims or not self.discriminator_hidden_dims:
             raise ConfigError("generator_hidden_dims and discriminator_hidden_dims need at least one width.")
         if self.generator_reconstruction_weight < 0:
-            raise ConfigError(f"--policy.generator_reconstruction_weight={self.generator_reconstruction_weight} must "
-                              "be >= 0 (0: Eq. 3 as the paper writes it; the authors' code: 1000).")
+            raise ConfigError(
+                f"--policy.generator_reconstruction_weight={self.generator_reconstruction_weight} must "
+                "be >= 0 (0: Eq. 3 as the paper writes it; the authors' code: 1000)."
+            )
 
     @property
     def uses_post_success_states(self) -> bool:
@@ -181,16 +202,29 @@ class GenHypRLConfig(PreTrainedConfig):
         return 2 * self.embedding_dim if self.uses_post_success_states else self.embedding_dim
 
     def get_optimizer_preset(self) -> AdamConfig | AdamWConfig:
-        # No clipping: the authors train every stage unclipped (lerobot-train clips only for grad_clip_norm > 0).
+        # No clipping: the authors train every stage unclipped (lerobot-train clips only for grad_clip_norm >
+        # 0).
         if self.stage == "autoencoder":
-            return AdamWConfig(lr=self.autoencoder_lr, weight_decay=self.autoencoder_weight_decay, grad_clip_norm=0)
+            return AdamWConfig(
+                lr=self.autoencoder_lr, weight_decay=self.autoencoder_weight_decay, grad_clip_norm=0
+            )
         if self.stage == "embedding":
-            return AdamWConfig(lr=self.embedding_lr, weight_decay=self.embedding_weight_decay, grad_clip_norm=0)
+            return AdamWConfig(
+                lr=self.embedding_lr, weight_decay=self.embedding_weight_decay, grad_clip_norm=0
+            )
         if self.stage == "hyplatent":
-            return AdamConfig(lr=self.hyplatent_lr, betas=self.hyplatent_betas,
-                              weight_decay=self.hyplatent_weight_decay, grad_clip_norm=0)
-        return AdamConfig(lr=self.hypformer_lr, betas=self.hypformer_betas, weight_decay=self.hypformer_weight_decay,
-                          grad_clip_norm=0)
+            return AdamConfig(
+                lr=self.hyplatent_lr,
+                betas=self.hyplatent_betas,
+                weight_decay=self.hyplatent_weight_decay,
+                grad_clip_norm=0,
+            )
+        return AdamConfig(
+            lr=self.hypformer_lr,
+            betas=self.hypformer_betas,
+            weight_decay=self.hypformer_weight_decay,
+            grad_clip_norm=0,
+        )
 
     def get_scheduler_preset(self) -> None:
         return None

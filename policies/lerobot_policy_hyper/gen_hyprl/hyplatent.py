@@ -1,10 +1,11 @@
-"""Stage 2: HypLatent, a conditional GAN over autoencoder latents (paper Eqs. 3-5, authors' `modelDropout.py`).
+"""Stage 2: HypLatent, a conditional GAN over autoencoder latents (paper Eqs. 3-5, authors'
+`modelDropout.py`).
 
-The generator G maps [noise ; behaviour embedding] to a latent. The paper calls it a 1D U-Net; the authors' code
-(`PolicyGeneratorUnet1D`) is an MLP U-Net: a linear lift to the latent size, a down path (Linear + BatchNorm +
-GELU + Dropout) and an up path with additive skips. The discriminator F is an MLP with a real/fake head and the
-auxiliary head Q, a 2-layer MLP (the paper; one Linear in the authors' code), that reconstructs the condition from
-F's features (Eq. 5).
+The generator G maps [noise ; behaviour embedding] to a latent. The paper calls it a 1D U-Net; the authors'
+code (`PolicyGeneratorUnet1D`) is an MLP U-Net: a linear lift to the latent size, a down path (Linear +
+BatchNorm + GELU + Dropout) and an up path with additive skips. The discriminator F is an MLP with a real/fake
+head and the auxiliary head Q, a 2-layer MLP (the paper; one Linear in the authors' code), that reconstructs
+the condition from F's features (Eq. 5).
 """
 
 from itertools import pairwise
@@ -31,7 +32,9 @@ def mlp(dims: list[int], activate_last: bool = False) -> nn.Sequential:
 class LatentGenerator(nn.Module):
     """G(noise, condition) -> latent; hidden_dims is the down path (1024, 512, 256 in the authors' code)."""
 
-    def __init__(self, noise_dim: int, condition_dim: int, latent_dim: int, hidden_dims: list[int], dropout: float):
+    def __init__(
+        self, noise_dim: int, condition_dim: int, latent_dim: int, hidden_dims: list[int], dropout: float
+    ):
         super().__init__()
         self.noise_dim = noise_dim
         self.lift = nn.Linear(noise_dim + condition_dim, latent_dim)
@@ -54,7 +57,9 @@ class LatentGenerator(nn.Module):
 class LatentDiscriminator(nn.Module):
     """F(latent) -> real/fake logit, and Q(features) -> reconstructed behaviour embedding."""
 
-    def __init__(self, latent_dim: int, condition_dim: int, hidden_dims: list[int], auxiliary_hidden_dims: list[int]):
+    def __init__(
+        self, latent_dim: int, condition_dim: int, hidden_dims: list[int], auxiliary_hidden_dims: list[int]
+    ):
         super().__init__()
         self.features = mlp([latent_dim, *hidden_dims], activate_last=True)
         self.real_head = nn.Linear(hidden_dims[-1], 1)
@@ -74,7 +79,9 @@ def noisy_labels(like: Tensor, low: float, high: float, real: bool) -> Tensor:
 def discriminator_loss(real_logits: Tensor, fake_logits: Tensor, label_noise: tuple[float, float]) -> Tensor:
     """Eq. 4 (maximised by F), written as the BCE it is minimised as."""
     real = F.binary_cross_entropy_with_logits(real_logits, noisy_labels(real_logits, *label_noise, real=True))
-    fake = F.binary_cross_entropy_with_logits(fake_logits, noisy_labels(fake_logits, *label_noise, real=False))
+    fake = F.binary_cross_entropy_with_logits(
+        fake_logits, noisy_labels(fake_logits, *label_noise, real=False)
+    )
     return 0.5 * (real + fake)
 
 

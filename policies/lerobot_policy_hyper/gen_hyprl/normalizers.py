@@ -1,9 +1,12 @@
-"""Per-dimension min-max scaling to [-1, 1]: the "limits" normaliser the authors fit on latents and conditions."""
+"""Per-dimension min-max scaling to [-1, 1]: the "limits" normaliser the authors fit on latents and
+conditions."""
 
 import torch
 from torch import Tensor, nn
 
-RANGE_EPS = 1e-4  # dimensions with a smaller range are only centred (Diffusion Policy's LinearNormalizer rule)
+RANGE_EPS = (
+    1e-4  # dimensions with a smaller range are only centred (Diffusion Policy's LinearNormalizer rule)
+)
 
 
 class LimitsNormalizer(nn.Module):

@@ -1,8 +1,8 @@
 """Stage 1a: the parameter autoencoder (paper Eq. 1), as in Make-An-Agent's `autoencoder/model_proj.py`.
 
 A policy's flat parameter vector is split into chunks at layer boundaries; each chunk has its own bias-free
-projection (depth 1 = one Linear) to a `latent_dim` token, the tokens are layer-normalised, and per-token decoders
-map them back. Latents are clamped to [-1, 1]; training perturbs the input and the latent with noise.
+projection (depth 1 = one Linear) to a `latent_dim` token, the tokens are layer-normalised, and per-token
+decoders map them back. Latents are clamped to [-1, 1]; training perturbs the input and the latent with noise.
 """
 
 from itertools import pairwise
@@ -15,12 +15,14 @@ from lerobot_hyper.target_mlp import MLPShape
 
 
 def chunk_sizes(shape: MLPShape, split_after_layers: list[int]) -> list[int]:
-    """Parameter counts of the chunks: a chunk ends after each listed layer index (and after the last layer)."""
+    """Parameter counts of the chunks: a chunk ends after each listed layer index (and after the last
+    layer)."""
     layer_sizes = [(shape.layer(i)[0] + 1) * shape.layer(i)[1] for i in range(shape.num_layers)]
     ends = sorted(set(split_after_layers))
     if any(not 0 <= end < shape.num_layers - 1 for end in ends):
         raise ValueError(
-            f"autoencoder_split_after_layers={split_after_layers}: layer indices must be in [0, {shape.num_layers - 2}]"
+            f"autoencoder_split_after_layers={split_after_layers}: layer indices must be in [0, "
+            f"{shape.num_layers - 2}]"
             f" for MLP dims {shape.dims}."
         )
     bounds = [0, *[end + 1 for end in ends], shape.num_layers]
@@ -43,8 +45,15 @@ def add_noise(x: Tensor, factor: float) -> Tensor:
 
 
 class ParameterAutoencoder(nn.Module):
-    def __init__(self, shape: MLPShape, split_after_layers: list[int], latent_dim: int, depth: int,
-                 input_noise: float, latent_noise: float):
+    def __init__(
+        self,
+        shape: MLPShape,
+        split_after_layers: list[int],
+        latent_dim: int,
+        depth: int,
+        input_noise: float,
+        latent_noise: float,
+    ):
         super().__init__()
         self.chunks = chunk_sizes(shape, split_after_layers)
         self.latent_dim = latent_dim
@@ -60,7 +69,9 @@ class ParameterAutoencoder(nn.Module):
     def encode(self, parameters: Tensor) -> Tensor:
         """(N, num_parameters) -> latents (N, num_chunks, latent_dim) in [-1, 1]."""
         parts = torch.split(parameters, self.chunks, dim=1)
-        tokens = self.norm(torch.stack([encoder(p) for encoder, p in zip(self.encoders, parts, strict=True)], dim=1))
+        tokens = self.norm(
+            torch.stack([encoder(p) for encoder, p in zip(self.encoders, parts, strict=True)], dim=1)
+        )
         # The decoder trains on clamped latents, so the latents handed on (to HypLatent) are clamped too.
         return tokens.clamp(-1.0, 1.0)
 

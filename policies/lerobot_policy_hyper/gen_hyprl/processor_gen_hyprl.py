@@ -1,8 +1,8 @@
 """Pre/post-processing of Gen-HypRL: LeRobot's four standard steps, all with identity normalisation.
 
-Decoded zoo policies standardise their own inputs with statistics stored in the zoo (their fixed architecture),
-and output actions in the env's units, so the normaliser steps only keep the pipeline shape LeRobot's CLIs expect.
-The instruction rides through in `task`.
+Decoded zoo policies standardise their own inputs with statistics stored in the zoo (their fixed
+architecture), and output actions in the env's units, so the normaliser steps only keep the pipeline shape
+LeRobot's CLIs expect. The instruction rides through in `task`.
 """
 
 from typing import Any

@@ -1,9 +1,11 @@
-"""Configuration of Hyper-LoRA: a hypernetwork generates per-instruction LoRA for a frozen pretrained LeRobot policy.
+"""Configuration of Hyper-LoRA: a hypernetwork generates per-instruction LoRA for a frozen pretrained LeRobot
+policy.
 
-Defaults follow the paper (../shared/papers/hyper-lora.txt, §3.2, §4.1, Appendix 5.3): rank-4 LoRA on the MLP layers
-of every transformer block, a context embedding of 128, an MLP context encoder of 2 layers with hidden size 128 or a
-Transformer of 2 layers, 4 heads and MLP hidden size 256, dropout 0.1 on the context embedding, and the scale alpha
-of `h = W x + alpha W_up W_down x` (§2.2). The base policy, its features and its processors come from
+Defaults follow the paper (../shared/papers/hyper-lora.txt, §3.2, §4.1, Appendix 5.3): rank-4 LoRA on the MLP
+layers of every transformer block, a context embedding of 128, an MLP context encoder of 2 layers with hidden
+size 128 or a Transformer of 2 layers, 4 heads and MLP hidden size 256, dropout 0.1 on the context embedding,
+and the scale alpha of `h = W x + alpha W_up W_down x` (§2.2). The base policy, its features and its
+processors come from
 `base_policy_path` (lerobot_hyper.frozen_base).
 """
 
@@ -33,7 +35,8 @@ class HyperLoraConfig(FrozenBaseConfig):
     # Frozen text encoder: a transformers id or local path, or "minilm" for the offline all-MiniLM-L6-v2.
     text_encoder: str = DEFAULT_TEXT_ENCODER
     text_max_length: int = 32
-    # The Hub commit of the text encoder; None: the default branch, resolved and recorded here at construction.
+    # The Hub commit of the text encoder; None: the default branch, resolved and recorded here at
+    # construction.
     text_encoder_revision: str | None = None
 
     # Hypernetwork: context encoder "transformer" or "mlp", context embedding size, dropout on it.
@@ -48,7 +51,9 @@ class HyperLoraConfig(FrozenBaseConfig):
     def __post_init__(self):
         super().__post_init__()
         if self.context_encoder not in CONTEXT_ENCODERS:
-            raise ConfigError(f"context_encoder='{self.context_encoder}': expected one of {CONTEXT_ENCODERS}.")
+            raise ConfigError(
+                f"context_encoder='{self.context_encoder}': expected one of {CONTEXT_ENCODERS}."
+            )
         if self.context_dim % self.transformer_num_heads:
             raise ConfigError(
                 f"context_dim={self.context_dim} must be divisible by transformer_num_heads="

@@ -1,9 +1,11 @@
-"""Hyper-LoRA's hypernetwork (paper §3.2, Appendix 5.3): instruction and layer index -> the LoRA matrices of a layer.
+"""Hyper-LoRA's hypernetwork (paper §3.2, Appendix 5.3): instruction and layer index -> the LoRA matrices of a
+layer.
 
 A context encoder f turns (instruction, layer index) into a context embedding e: either an MLP over [pooled
-instruction features ; learned layer embedding], or a Transformer over the instruction tokens plus one learned token
-per layer index, whose outputs are the per-layer embeddings. Dropout on e (the paper's regulariser for unseen
-instructions), then output heads shared across layers, one per kind of target module, emit W_down and W_up.
+instruction features ; learned layer embedding], or a Transformer over the instruction tokens plus one learned
+token per layer index, whose outputs are the per-layer embeddings. Dropout on e (the paper's regulariser for
+unseen instructions), then output heads shared across layers, one per kind of target module, emit W_down and
+W_up.
 """
 
 import math
@@ -39,17 +41,22 @@ class MLPContextEncoder(nn.Module):
 
 
 class TransformerContextEncoder(nn.Module):
-    def __init__(self, text_dim: int, num_layers: int, dim: int, num_blocks: int, num_heads: int, ffn_dim: int):
+    def __init__(
+        self, text_dim: int, num_layers: int, dim: int, num_blocks: int, num_heads: int, ffn_dim: int
+    ):
         super().__init__()
         self.text_proj = nn.Linear(text_dim, dim)
         self.layer_tokens = nn.Parameter(torch.randn(num_layers, dim) * 0.02)
         block = nn.TransformerEncoderLayer(
             dim, num_heads, dim_feedforward=ffn_dim, dropout=0.0, batch_first=True, norm_first=True
         )
-        self.encoder = nn.TransformerEncoder(block, num_blocks, norm=nn.LayerNorm(dim), enable_nested_tensor=False)
+        self.encoder = nn.TransformerEncoder(
+            block, num_blocks, norm=nn.LayerNorm(dim), enable_nested_tensor=False
+        )
 
     def forward(self, text: EncodedText) -> Tensor:
-        """(U, num_layers, dim): the outputs at the layer-index tokens, which attend to the instruction tokens."""
+        """(U, num_layers, dim): the outputs at the layer-index tokens, which attend to the instruction
+        tokens."""
         words = self.text_proj(text.tokens)
         count, num_words = words.shape[:2]
         layers = self.layer_tokens.unsqueeze(0).expand(count, -1, -1)
@@ -63,8 +70,9 @@ class TransformerContextEncoder(nn.Module):
 class LoRAHead(nn.Module):
     """Context embedding -> W_down (r, in) and W_up (out, r) of one kind of layer.
 
-    Bias-HyperInit (as Text-to-LoRA): zero weight, bias = a standard LoRA initialisation (W_down kaiming-uniform as
-    in peft, W_up = 0). The generated update W_up W_down is exactly zero at step 0, and W_up gets gradients at once.
+    Bias-HyperInit (as Text-to-LoRA): zero weight, bias = a standard LoRA initialisation (W_down
+    kaiming-uniform as in peft, W_up = 0). The generated update W_up W_down is exactly zero at step 0, and
+    W_up gets gradients at once.
     """
 
     def __init__(self, dim: int, rank: int, in_features: int, out_features: int):
@@ -82,13 +90,24 @@ class LoRAHead(nn.Module):
         down, up = self.linear(context).split(
             [self.rank * self.in_features, self.rank * self.out_features], dim=-1
         )
-        return down.unflatten(-1, (self.rank, self.in_features)), up.unflatten(-1, (self.out_features, self.rank))
+        return down.unflatten(-1, (self.rank, self.in_features)), up.unflatten(
+            -1, (self.out_features, self.rank)
+        )
 
 
 class HyperLoraHypernetwork(nn.Module):
     def __init__(
-        self, targets: list[LoRATarget], text_dim: int, context_encoder: str, dim: int, rank: int, dropout: float,
-        mlp_hidden_dim: int, transformer_num_layers: int, transformer_num_heads: int, transformer_ffn_dim: int,
+        self,
+        targets: list[LoRATarget],
+        text_dim: int,
+        context_encoder: str,
+        dim: int,
+        rank: int,
+        dropout: float,
+        mlp_hidden_dim: int,
+        transformer_num_layers: int,
+        transformer_num_heads: int,
+        transformer_ffn_dim: int,
     ):
         super().__init__()
         num_layers = max(t.layer for t in targets) + 1

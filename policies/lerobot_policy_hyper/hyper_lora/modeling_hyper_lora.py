@@ -1,9 +1,10 @@
-"""Hyper-LoRA policy: a frozen pretrained LeRobot policy whose target layers get LoRA generated from the instruction.
+"""Hyper-LoRA policy: a frozen pretrained LeRobot policy whose target layers get LoRA generated from the
+instruction.
 
-Training: per batch, the hypernetwork generates W_down / W_up once per distinct instruction, and every sample's pass
-through the frozen base adds its own instruction's low-rank update (lerobot_hyper.batched_lora); the loss is the
-base's own. Acting: adapters are generated once per instruction and cached; `select_action` is the base's, with
-the adapters applied.
+Training: per batch, the hypernetwork generates W_down / W_up once per distinct instruction, and every
+sample's pass through the frozen base adds its own instruction's low-rank update (lerobot_hyper.batched_lora);
+the loss is the base's own. Acting: adapters are generated once per instruction and cached; `select_action` is
+the base's, with the adapters applied.
 """
 
 from collections.abc import Callable
@@ -45,9 +46,16 @@ class HyperLoraPolicy(FrozenBasePolicy):
         config.text_encoder_revision = encoder.revision
         self.text_features = TextFeatureCache(lambda: encoder)
         self.hypernetwork = HyperLoraHypernetwork(
-            self.targets, encoder.dim, config.context_encoder, config.context_dim, config.lora_rank,
-            config.context_dropout, config.mlp_hidden_dim, config.transformer_num_layers,
-            config.transformer_num_heads, config.transformer_ffn_dim,
+            self.targets,
+            encoder.dim,
+            config.context_encoder,
+            config.context_dim,
+            config.lora_rank,
+            config.context_dropout,
+            config.mlp_hidden_dim,
+            config.transformer_num_layers,
+            config.transformer_num_heads,
+            config.transformer_ffn_dim,
         )
         self._generated = GeneratedCache()
         self._base_caches_fingerprint: tuple[int, ...] | None = None
@@ -58,17 +66,22 @@ class HyperLoraPolicy(FrozenBasePolicy):
         device = next(self.hypernetwork.parameters()).device
         return self.hypernetwork(self.text_features(instructions, device))
 
-    def _adapters(self, batch: dict[str, Tensor], low_rank_of: Callable[[list[str]], LowRank]) -> LowRankAdapters:
+    def _adapters(
+        self, batch: dict[str, Tensor], low_rank_of: Callable[[list[str]], LowRank]
+    ) -> LowRankAdapters:
         instructions, sample_index = unique_instructions(batch.get(TASK))
         down, up = low_rank_of(instructions)
         device = next(iter(down.values())).device
         return LowRankAdapters(down, up, instructions, sample_index.to(device), self.config.lora_alpha)
 
     def cached_adapters(self, instructions: list[str]) -> LowRank:
-        """Inference path: each instruction's adapters from the cache, stacked for the distinct instructions."""
+        """Inference path: each instruction's adapters from the cache, stacked for the distinct
+        instructions."""
         self._drop_stale_base_caches()
         per_instruction = [
-            self._generated.get_or_create(self.hypernetwork, text, lambda text=text: self.generate_adapters([text]))
+            self._generated.get_or_create(
+                self.hypernetwork, text, lambda text=text: self.generate_adapters([text])
+            )
             for text in instructions
         ]
         if len(per_instruction) == 1:
@@ -78,8 +91,8 @@ class HyperLoraPolicy(FrozenBasePolicy):
         return down, up
 
     def _drop_stale_base_caches(self) -> None:
-        """A base that caches per-instruction results (DeTaCH's generated weights) computed them with adapters that
-        are stale once the hypernetwork has changed."""
+        """A base that caches per-instruction results (DeTaCH's generated weights) computed them with adapters
+        that are stale once the hypernetwork has changed."""
         fingerprint = parameters_fingerprint(self.hypernetwork)
         if fingerprint != self._base_caches_fingerprint:
             if isinstance(self.base, PerInstructionBase):

@@ -1,6 +1,8 @@
-"""Pre/post-processing of hyper_lora: the base policy's own saved pipelines, with the normalisation stats the base was
-trained with (a new domain's data is normalised as the base expects it); only the device follows this config. The
-pipelines are saved with every hyper_lora checkpoint, which then no longer needs the base checkpoint."""
+"""Pre/post-processing of hyper_lora: the base policy's own saved pipelines, with the normalisation stats the
+base was trained with (a new domain's data is normalised as the base expects it); only the device follows this
+config. The pipelines are saved with every hyper_lora checkpoint, which then no longer needs the base
+checkpoint.
+"""
 
 from typing import Any
 

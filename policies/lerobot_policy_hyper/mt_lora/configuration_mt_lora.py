@@ -1,8 +1,10 @@
-"""Configuration of MT-LoRA, the paper's multi-task LoRA baseline: one peft LoRA shared by all tasks of the domain.
+"""Configuration of MT-LoRA, the paper's multi-task LoRA baseline: one peft LoRA shared by all tasks of the
+domain.
 
 Same frozen base, target layers and processors as Hyper-LoRA (lerobot_hyper.frozen_base); rank 48 so that its
-trainable parameters are comparable with Hyper-LoRA's (paper Appendix 5.3). `lora_alpha` has peft's meaning (the
-update is scaled by lora_alpha / lora_rank); the default 48 gives the scale 1 of Hyper-LoRA's default alpha.
+trainable parameters are comparable with Hyper-LoRA's (paper Appendix 5.3). `lora_alpha` has peft's meaning
+(the update is scaled by lora_alpha / lora_rank); the default 48 gives the scale 1 of Hyper-LoRA's default
+alpha.
 """
 
 import importlib.util
@@ -26,7 +28,8 @@ class MtLoraConfig(FrozenBaseConfig):
         if importlib.util.find_spec("peft") is None:
             # Here rather than at the policy's import, whose error LeRobot replaces with "not available".
             raise MissingExtraError(
-                f"--policy.type=mt_lora needs peft, which is not installed: {install_command('peft')}", name="peft"
+                f"--policy.type=mt_lora needs peft, which is not installed: {install_command('peft')}",
+                name="peft",
             )
         super().__post_init__()
         if self.lora_rank < 1:

@@ -1,8 +1,9 @@
-"""MT-LoRA policy: a frozen pretrained LeRobot policy with one peft LoRA on its target layers, shared by all tasks.
+"""MT-LoRA policy: a frozen pretrained LeRobot policy with one peft LoRA on its target layers, shared by all
+tasks.
 
-The adapter is injected into the base module tree with `peft.inject_adapter_in_model`, so the policy stays a plain
-LeRobot policy: LoRA and base weights are saved and loaded through the normal `model.safetensors` path, and every
-CLI works unchanged. Training and acting are the base's own, with the LoRA in place.
+The adapter is injected into the base module tree with `peft.inject_adapter_in_model`, so the policy stays a
+plain LeRobot policy: LoRA and base weights are saved and loaded through the normal `model.safetensors` path,
+and every CLI works unchanged. Training and acting are the base's own, with the LoRA in place.
 """
 
 from torch import Tensor
@@ -27,8 +28,11 @@ class MtLoraPolicy(FrozenBasePolicy):
         # The same layers as hyper_lora's (same regex and checks), handed to peft by exact name.
         self.target_names = [t.name for t in find_lora_targets(self.base, config.lora_target_modules)]
         lora = LoraConfig(
-            r=config.lora_rank, lora_alpha=config.lora_alpha, lora_dropout=config.lora_dropout,
-            target_modules=self.target_names, bias="none",
+            r=config.lora_rank,
+            lora_alpha=config.lora_alpha,
+            lora_dropout=config.lora_dropout,
+            target_modules=self.target_names,
+            bias="none",
         )
         # peft leaves only its adapters trainable, so the named base modules are unfrozen afterwards.
         inject_adapter_in_model(lora, self.base)

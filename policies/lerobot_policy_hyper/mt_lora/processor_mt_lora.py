@@ -1,6 +1,7 @@
-"""Pre/post-processing of mt_lora: the base policy's own saved pipelines, with the normalisation stats the base was
-trained with (a new domain's data is normalised as the base expects it); only the device follows this config. The
-pipelines are saved with every mt_lora checkpoint, which then no longer needs the base checkpoint."""
+"""Pre/post-processing of mt_lora: the base policy's own saved pipelines, with the normalisation stats the
+base was trained with (a new domain's data is normalised as the base expects it); only the device follows this
+config. The pipelines are saved with every mt_lora checkpoint, which then no longer needs the base checkpoint.
+"""
 
 from typing import Any
 

@@ -1,7 +1,7 @@
 """The policy zoo as Gen-HypRL reads it: its on-disk format and the observation featuriser of its policies.
 
-The zoo builder, `lerobot-hyper-zoo`, is a tool of the env plugins (`lerobot_hyper_envs.zoo`): acting and training
-need only what is here, and import no simulator or RL library.
+The zoo builder, `lerobot-hyper-zoo`, is a tool of the env plugins (`lerobot_hyper_envs.zoo`): acting and
+training need only what is here, and import no simulator or RL library.
 """
 
 from .featurizer import ZooFeaturizer, act

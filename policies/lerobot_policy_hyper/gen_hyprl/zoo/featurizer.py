@@ -1,10 +1,11 @@
-"""Observation -> input vector of a zoo policy. Part of the zoo's fixed architecture, so it has no learned weights.
+"""Observation -> input vector of a zoo policy. Part of the zoo's fixed architecture, so it has no learned
+weights.
 
-Zoo policies are complete policies: everything between the observation and the action is a generated MLP weight.
-The observation is therefore featurised without learned parameters: the camera image (if the architecture has one)
-is resized to `image_size` x `image_size` with `lerobot_hyper.images.resize_images` (the resize the recorders
-use) and flattened, the state vectors are appended, and the result is standardised with statistics stored in
-the zoo (identity for RL policies, which see raw states).
+Zoo policies are complete policies: everything between the observation and the action is a generated MLP
+weight. The observation is therefore featurised without learned parameters: the camera image (if the
+architecture has one) is resized to `image_size` x `image_size` with `lerobot_hyper.images.resize_images` (the
+resize the recorders use) and flattened, the state vectors are appended, and the result is standardised with
+statistics stored in the zoo (identity for RL policies, which see raw states).
 """
 
 import torch
@@ -18,12 +19,15 @@ from .format import ZooArchitecture
 
 
 class ZooFeaturizer(nn.Module):
-    def __init__(self, architecture: ZooArchitecture, input_mean: Tensor | None = None,
-                 input_std: Tensor | None = None):
+    def __init__(
+        self, architecture: ZooArchitecture, input_mean: Tensor | None = None, input_std: Tensor | None = None
+    ):
         super().__init__()
         self.architecture = architecture
         dim = architecture.dims[0]
-        self.register_buffer("input_mean", torch.zeros(dim) if input_mean is None else input_mean.float().clone())
+        self.register_buffer(
+            "input_mean", torch.zeros(dim) if input_mean is None else input_mean.float().clone()
+        )
         self.register_buffer("input_std", torch.ones(dim) if input_std is None else input_std.float().clone())
 
     def raw_features(self, batch: dict[str, Tensor]) -> Tensor:
@@ -46,7 +50,8 @@ class ZooFeaturizer(nn.Module):
         features = torch.cat(parts, dim=1)
         if features.shape[1] != self.architecture.dims[0]:
             raise ValueError(
-                f"Observations {self.architecture.observation_keys} give {features.shape[1]} features, but the zoo's "
+                f"Observations {self.architecture.observation_keys} give {features.shape[1]} features, but "
+                "the zoo's "
                 f"policies take {self.architecture.dims[0]}: the dataset/env shapes differ from the zoo's."
             )
         return features
@@ -55,8 +60,9 @@ class ZooFeaturizer(nn.Module):
         return (self.raw_features(batch) - self.input_mean) / self.input_std
 
 
-def act(features: Tensor, weights: GeneratedWeights, architecture: ZooArchitecture,
-        group: Tensor | None = None) -> Tensor:
+def act(
+    features: Tensor, weights: GeneratedWeights, architecture: ZooArchitecture, group: Tensor | None = None
+) -> Tensor:
     """Actions of zoo-architecture policies: sample k uses weight set group[k] (None: the single set)."""
     out = run_target_mlp(features, weights, group, architecture.activation)
     return torch.tanh(out) if architecture.output_activation == "tanh" else out

@@ -5,11 +5,12 @@ Layout of a zoo folder (also the layout of its Hub dataset repo):
     manifest.json                      architecture, task-parameter pattern, the tasks, one record per policy
     input_normalization.safetensors    `mean`, `std` of the featurised observation (part of the architecture)
     policies/<task>/seed<s>_step<n>.safetensors   `layer_<i>`: rows [W | b] of layer i, (out, in + 1)
-    rollouts/                          a LeRobotDataset: each policy's own rollouts (`ZooEntry.rollout_episodes`)
+    rollouts/                          a LeRobotDataset: each policy's own rollouts
+    (`ZooEntry.rollout_episodes`)
 
 Every policy of a zoo is an MLP of the one architecture in the manifest; loading checks each file against it.
-Paths in a manifest are relative and must stay inside the zoo folder: a downloaded zoo cannot make the loader read
-any other file. `lerobot-hyper-zoo` (`lerobot_hyper_envs.zoo`) builds zoos; this module only reads them.
+Paths in a manifest are relative and must stay inside the zoo folder: a downloaded zoo cannot make the loader
+read any other file. `lerobot-hyper-zoo` (`lerobot_hyper_envs.zoo`) builds zoos; this module only reads them.
 """
 
 import dataclasses
@@ -48,7 +49,8 @@ def contained_path(root: Path, relative: str, what: str) -> Path:
     path = root / relative
     if not path.resolve().is_relative_to(root.resolve()):
         raise UnsafeZooPathError(
-            f"{what}={relative!r} in {root / MANIFEST_NAME} resolves to {path.resolve()}, outside the zoo folder "
+            f"{what}={relative!r} in {root / MANIFEST_NAME} resolves to {path.resolve()}, outside the zoo "
+            "folder "
             f"{root.resolve()} (a symbolic link?); a zoo's files must stay inside it."
         )
     return path
@@ -67,13 +69,15 @@ class MissingZooTaskError(KeyError):
 
 @dataclass(frozen=True)
 class ZooArchitecture:
-    """The fixed policy architecture of a zoo: observation featuriser + MLP (`lerobot_hyper.target_mlp` layout)."""
+    """The fixed policy architecture of a zoo: observation featuriser + MLP (`lerobot_hyper.target_mlp`
+    layout)."""
 
     # MLP widths; dims[0] is the featuriser's output size, dims[-1] the action size.
     dims: tuple[int, ...]
     # Flat observation vectors concatenated after the image, in this order.
     state_keys: tuple[str, ...]
-    # Camera key, or None for state-only policies. The image is resized to image_size x image_size and flattened.
+    # Camera key, or None for state-only policies. The image is resized to image_size x image_size and
+    # flattened.
     image_key: str | None = None
     image_size: int = 0
     activation: str = "relu"
@@ -86,7 +90,9 @@ class ZooArchitecture:
         if len(self.dims) < 2:
             raise ZooArchitectureError(f"dims={self.dims}: an MLP needs at least input and output sizes.")
         if self.activation not in ACTIVATIONS:
-            raise ZooArchitectureError(f"activation={self.activation!r}: expected one of {sorted(ACTIVATIONS)}.")
+            raise ZooArchitectureError(
+                f"activation={self.activation!r}: expected one of {sorted(ACTIVATIONS)}."
+            )
         if self.output_activation not in OUTPUT_ACTIVATIONS:
             raise ZooArchitectureError(
                 f"output_activation={self.output_activation!r}: expected one of {OUTPUT_ACTIVATIONS}."
@@ -135,9 +141,11 @@ class ZooEntry:
 class ZooManifest:
     architecture: ZooArchitecture
     entries: list[ZooEntry] = field(default_factory=list)
-    # Regex with one group that reads the task parameter from an instruction (unseen tasks of a parametric family).
+    # Regex with one group that reads the task parameter from an instruction (unseen tasks of a parametric
+    # family).
     task_parameter_pattern: str | None = None
-    # The tasks the build was asked for, and those whose policies and rollouts are all written (in build order).
+    # The tasks the build was asked for, and those whose policies and rollouts are all written (in build
+    # order).
     tasks: list[str] = field(default_factory=list)
     completed_tasks: list[str] = field(default_factory=list)
     # Folder of the rollouts LeRobotDataset (relative to the zoo root) and its repo id; None without rollouts.
@@ -164,7 +172,8 @@ class ZooManifest:
         if version not in READABLE_FORMAT_VERSIONS:
             raise ValueError(f"Zoo format_version={version}; this code reads {READABLE_FORMAT_VERSIONS}.")
         entries = [ZooEntry(**entry) for entry in data["entries"]]
-        # Version 1 zoos were complete when their manifest was written; their tasks are those of their entries.
+        # Version 1 zoos were complete when their manifest was written; their tasks are those of their
+        # entries.
         built = list(dict.fromkeys(entry.task for entry in entries))
         return cls(
             architecture=ZooArchitecture.from_dict(data["architecture"]),
@@ -180,14 +189,19 @@ class ZooManifest:
 
 def weights_to_tensors(weights: GeneratedWeights) -> dict[str, Tensor]:
     """(1, out, in + 1) or (out, in + 1) rows per layer -> the tensors of one policy file."""
-    return {f"layer_{i}": rows.detach().reshape(rows.shape[-2:]).contiguous().cpu() for i, rows in enumerate(weights)}
+    return {
+        f"layer_{i}": rows.detach().reshape(rows.shape[-2:]).contiguous().cpu()
+        for i, rows in enumerate(weights)
+    }
 
 
 def tensors_to_weights(tensors: dict[str, Tensor]) -> GeneratedWeights:
     """The tensors of one policy file -> rows (1, out, in + 1) per layer, ready for `run_target_mlp`."""
     count = len(tensors)
     if sorted(tensors) != sorted(f"layer_{i}" for i in range(count)):
-        raise ZooArchitectureError(f"A zoo policy file must hold layer_0 .. layer_<n>; it holds {sorted(tensors)}.")
+        raise ZooArchitectureError(
+            f"A zoo policy file must hold layer_0 .. layer_<n>; it holds {sorted(tensors)}."
+        )
     return [tensors[f"layer_{i}"].unsqueeze(0) for i in range(count)]
 
 
@@ -200,7 +214,8 @@ def unflatten_weights(flat: Tensor, shape: MLPShape) -> GeneratedWeights:
     """(U, num_parameters) -> rows per layer (U, out, in + 1): the inverse of `flatten_weights`."""
     if flat.shape[-1] != shape.num_parameters:
         raise ZooArchitectureError(
-            f"{flat.shape[-1]} parameters do not fit MLP dims {shape.dims} ({shape.num_parameters} parameters)."
+            f"{flat.shape[-1]} parameters do not fit MLP dims {shape.dims} ({shape.num_parameters} "
+            "parameters)."
         )
     sizes = [(shape.layer(i)[0] + 1) * shape.layer(i)[1] for i in range(shape.num_layers)]
     return [
@@ -245,8 +260,10 @@ class PolicyZoo:
         if not manifest.complete:
             missing = [task for task in manifest.tasks if task not in manifest.completed_tasks]
             raise ValueError(
-                f"The zoo at {self.root} is incomplete: {len(manifest.completed_tasks)} of {len(manifest.tasks)} "
-                f"tasks built (missing {missing}{'' if missing else ', and its rollouts dataset'}). Finish it with "
+                f"The zoo at {self.root} is incomplete: {len(manifest.completed_tasks)} of "
+                f"{len(manifest.tasks)} "
+                f"tasks built (missing {missing}{'' if missing else ', and its rollouts dataset'}). Finish "
+                "it with "
                 "the same lerobot-hyper-zoo command plus --resume=true."
             )
 
@@ -254,7 +271,8 @@ class PolicyZoo:
         entries = [entry for entry in self.manifest.entries if entry.instruction == instruction]
         if not entries:
             raise MissingZooTaskError(
-                f"The zoo at {self.root} has no policy for task {instruction!r}; it covers {self.instructions}. "
+                f"The zoo at {self.root} has no policy for task {instruction!r}; it covers "
+                f"{self.instructions}. "
                 "Build zoo policies for it with lerobot-hyper-zoo, or drop its episodes from the dataset."
             )
         return entries
@@ -273,8 +291,10 @@ class PolicyZoo:
         for row, entry in enumerate(self.manifest.entries):
             for episode in entry.rollout_episodes:
                 if episode in owner:
-                    raise ValueError(f"{self.root / MANIFEST_NAME}: rollout episode {episode} is claimed by "
-                                     f"entries {owner[episode]} and {row}; a rollout belongs to one policy.")
+                    raise ValueError(
+                        f"{self.root / MANIFEST_NAME}: rollout episode {episode} is claimed by "
+                        f"entries {owner[episode]} and {row}; a rollout belongs to one policy."
+                    )
                 owner[episode] = row
         return owner
 
@@ -284,7 +304,8 @@ class PolicyZoo:
             check_weights_match(weights, self.architecture.shape, what=f"zoo policy {entry.file}")
         except ValueError as err:
             raise ZooArchitectureError(
-                f"{err}. All policies of a zoo must share the architecture in its manifest; rebuild this zoo with "
+                f"{err}. All policies of a zoo must share the architecture in its manifest; rebuild this zoo "
+                "with "
                 "one --hidden_dim / --num_hidden_layers / observation set."
             ) from err
         return weights
@@ -296,10 +317,17 @@ class PolicyZoo:
 
 def resolve_zoo_root(path_or_repo_id: str | Path, revision: str | None = None) -> tuple[Path, str | None]:
     """(local folder of the zoo, the Hub commit it was downloaded at or None for a local folder)."""
-    snapshot = local_snapshot(str(path_or_repo_id), revision, None, "--policy.zoo_path",
-                              "expected a zoo folder built by lerobot-hyper-zoo or a Hub dataset repo id (owner/name)",
-                              repo_type="dataset")
+    snapshot = local_snapshot(
+        str(path_or_repo_id),
+        revision,
+        None,
+        "--policy.zoo_path",
+        "expected a zoo folder built by lerobot-hyper-zoo or a Hub dataset repo id (owner/name)",
+        repo_type="dataset",
+    )
     if not (snapshot.folder / MANIFEST_NAME).is_file():
-        raise ConfigPathError(f"--policy.zoo_path='{path_or_repo_id}' has no {MANIFEST_NAME}: not a zoo built by "
-                              "lerobot-hyper-zoo.")
+        raise ConfigPathError(
+            f"--policy.zoo_path='{path_or_repo_id}' has no {MANIFEST_NAME}: not a zoo built by "
+            "lerobot-hyper-zoo."
+        )
     return snapshot.folder, snapshot.revision
