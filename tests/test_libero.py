@@ -29,12 +29,15 @@ SCHEMA = {
 
 
 def test_setup_points_hf_libero_at_the_asset_wheels():
-    from libero.libero import get_assets_path, get_libero_path
-
-    import lerobot_policy_hyper  # noqa: F401  activates the set-up's LIBERO config, as LeRobot's CLIs do
+    # The plugin before hf-libero, as in LeRobot's CLIs: it activates the set-up's LIBERO config; hf-libero
+    # imported first, with no config active, would write and read ~/.libero instead.
+    import lerobot_policy_hyper  # noqa: F401
     from lerobot_hyper_envs.libero.config import DEFAULT_CONFIG_DIR, asset_dir
 
-    assert Path(get_libero_path("assets")) == asset_dir()
+    assets = asset_dir()
+    from libero.libero import get_assets_path, get_libero_path
+
+    assert Path(get_libero_path("assets")) == assets
     assert Path(get_assets_path()) == asset_dir()
     assert (asset_dir() / "scenes" / "libero_kitchen_tabletop_base_style.xml").is_file()
     assert Path(get_libero_path("init_states")).is_dir() and (DEFAULT_CONFIG_DIR / "config.yaml").is_file()
