@@ -216,13 +216,12 @@ def main() -> None:
     parser.add_argument("--plot_dir", type=Path, help="write each base's learning curve there as a png")
     parser.add_argument("--page", type=Path, help="a docs page whose tables of these results are replaced")
     args = parser.parse_args()
-    if args.plot_dir is not None:
-        print(results_tables(args.results, args.plot_dir))
-    tables = results_tables(args.results)  # without the plot lines, which name where this run wrote its plots
-    if args.plot_dir is None:
-        print(tables)
+    printed = results_tables(args.results, args.plot_dir)
+    print(printed)
     if args.page is not None:
-        update_page_table(args.page, args.results, tables)
+        # The page's tables carry no plot lines: they name where this run wrote its plots.
+        page_tables = printed if args.plot_dir is None else results_tables(args.results)
+        update_page_table(args.page, args.results, page_tables)
 
 
 if __name__ == "__main__":
