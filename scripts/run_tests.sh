@@ -2,8 +2,9 @@
 # The test suites as CI runs them: ruff first, then offline, offscreen rendering, every test (the end-to-end CLI
 # tests included).
 #
-#   bash scripts/run_tests.sh              both suites, side by side: LeRobot 0.4.4 (.venv, the package installed
-#                                          editable) and LeRobot 0.7.1 (.venv07, installed from its wheel, as a user)
+#   bash scripts/run_tests.sh              both suites, one after the other, each in parallel workers (TEST_WORKERS,
+#                                          default one per core, at most 4): LeRobot 0.4.4 (.venv, the package
+#                                          installed editable) and LeRobot 0.7.1 (.venv07, installed from its wheel)
 #   bash scripts/run_tests.sh <pytest args>              those tests in .venv (LeRobot 0.4.4)
 #   LEROBOT=0.7 bash scripts/run_tests.sh <pytest args>  those tests in .venv07 (LeRobot 0.7.1)
 #
@@ -40,19 +41,14 @@ if [ $# -gt 0 ]; then
   exit $?
 fi
 lint .venv
-# The two suites run side by side, one torch thread each: on 2 cores most of their time is single-threaded
-# (subprocess start-up, simulator steps), so this nearly halves the wall time; two suites of 2-thread torch jobs would
-# instead slow each other down by far more than 2x (OpenMP threads waiting on each other).
+# Each suite runs in pytest-xdist workers, one per core (at most 4), one torch thread each: most of a test's time is
+# single-threaded (subprocess start-up, LeRobot's imports, simulator steps), so the workers nearly divide the wall
+# time by their number, where more torch threads per test would only wait on each other.
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-log07="$(mktemp -t lerobot07-suite.XXXXXX.log)"
-echo "== LeRobot 0.7.1 suite (.venv07) started in the background (its log follows the 0.4.4 suite's)"
-run_07 "${SUITE07[@]}" > "$log07" 2>&1 &
-pid07=$!
-echo "== LeRobot 0.4.4 suite (.venv)"
-run_044 tests --ignore=tests/release/test_workflow.py; status_044=$?
-wait "$pid07"; status_07=$?
-echo "== LeRobot 0.7.1 suite (.venv07)"
-cat "$log07"
-rm -f "$log07"
+WORKERS="${TEST_WORKERS:-$(( $(nproc) < 4 ? $(nproc) : 4 ))}"
+echo "== LeRobot 0.4.4 suite (.venv), $WORKERS workers"
+run_044 -n "$WORKERS" tests --ignore=tests/release/test_workflow.py; status_044=$?
+echo "== LeRobot 0.7.1 suite (.venv07), $WORKERS workers"
+run_07 -n "$WORKERS" "${SUITE07[@]}"; status_07=$?
 echo "== LeRobot 0.4.4 suite: exit $status_044; LeRobot 0.7.1 suite: exit $status_07"
 [ "$status_044" = 0 ] && [ "$status_07" = 0 ]

@@ -260,6 +260,9 @@ def test_gen_hyprl_recipe_runs_the_protocol_and_resumes(recipe, domain, tmp_path
         "SEEDS": "0",
         "PATH": f"{ROOT / '.venv' / 'bin'}:" + os.environ["PATH"],
     }
+    if domain == "cheetah_vel":
+        # One training split: a nested ablation split runs the same commands on fewer velocities again.
+        env["SPLITS"] = "1,3,8"
     first = subprocess.run(["bash", str(ROOT / "recipes" / recipe)], capture_output=True, text=True, env=env)
     assert first.returncode == 0, f"{recipe} failed:\n{first.stdout[-4000:]}\n{first.stderr[-6000:]}"
     settings = json.loads((tmp_path / "results" / "settings.json").read_text())
