@@ -44,8 +44,10 @@ lint .venv
 # Each suite runs in pytest-xdist workers, one per core (at most 4), one torch thread each: most of a test's time is
 # single-threaded (subprocess start-up, LeRobot's imports, simulator steps), so the workers nearly divide the wall
 # time by their number, where more torch threads per test would only wait on each other.
+# The cores this process may run on (not `nproc`, which reports OMP_NUM_THREADS instead where it is set).
+CORES="$(.venv/bin/python -c 'import os; print(len(os.sched_getaffinity(0)))')"
+WORKERS="${TEST_WORKERS:-$(( CORES < 4 ? CORES : 4 ))}"
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-WORKERS="${TEST_WORKERS:-$(( $(nproc) < 4 ? $(nproc) : 4 ))}"
 echo "== LeRobot 0.4.4 suite (.venv), $WORKERS workers"
 run_044 -n "$WORKERS" tests --ignore=tests/release/test_workflow.py; status_044=$?
 echo "== LeRobot 0.7.1 suite (.venv07), $WORKERS workers"
