@@ -14,7 +14,7 @@ at its
 - `state`: `--obs_type=agent_pos --full_state=true`: no camera, nothing rendered.
 
 Goals: pixels >= 5x and state >= 100x the baseline's frames per second, the saved frames within the eval env's
-tolerance of the baseline's (tests/test_record_metaworld.py checks that).
+tolerance of the baseline's (tests/envs/metaworld/test_record_metaworld.py checks that).
 
     python bench/bench_recording.py                       # 2 tasks x 4 episodes, 64 px
     python bench/bench_recording.py --episodes 1          # smoke test

@@ -15,7 +15,7 @@
 # ImageNet weights; BACKBONE_WEIGHTS= (empty) trains the ResNet from scratch instead, TEXT_ENCODER=minilm uses the
 # offline encoder. DRY_RUN=1 prints the commands instead of running them.
 #
-# Tiny run (what tests/test_recipes.py runs on a CPU): a replayed dataset and explicit ids instead of the split:
+# Tiny run (what tests/recipes/test_recipes_sim.py runs on a CPU): a replayed dataset and explicit ids instead of the split:
 #   DATASET_REPO_ID=local/x DATASET_ROOT=<replayed> TRAIN_EPISODES=all TRAIN_TASK_IDS='[0]' HELD_OUT_TASK_IDS='[0]' \
 #   STEPS=2 BATCH_SIZE=4 EVAL_EPISODES=1 EPISODE_LENGTH=8 ADAPT_STEPS=2 SMALL=1 DEVICE=cpu bash recipes/detach_libero90.sh
 set -euo pipefail

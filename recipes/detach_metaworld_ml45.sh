@@ -11,7 +11,7 @@
 # Evaluation runs in mw_multitask (the same simulator, camera and success as LeRobot's --env.type=metaworld, at a
 # fraction of its rendering cost); EVAL_ENV=metaworld uses LeRobot's own env. DRY_RUN=1 prints the commands.
 #
-# Tiny run (tests/test_recipes.py; EVAL=0 skips the lerobot-eval runs, whose 500-step 480x480 Meta-World episodes
+# Tiny run (tests/recipes/test_recipes_sim.py; EVAL=0 skips the lerobot-eval runs, whose 500-step 480x480 Meta-World episodes
 # take minutes on a CPU and are covered by tests/test_cli_end_to_end.py):
 #   TRAIN_TASKS=reach-v3 TEST_TASKS=reach-v3 EPISODES=1 K_SHOT=1 STEPS=2 BATCH_SIZE=4 ADAPT_STEPS=2 EVAL=0 \
 #   IMAGE_SIZE=32 SMALL=1 DEVICE=cpu bash recipes/detach_metaworld_ml45.sh

@@ -18,7 +18,7 @@
 # last checkpoint (lerobot-train --resume=true), skips finished ones, and evaluates only runs without a result. Each
 # run's eval_info.json is copied to $RESULTS/<method>/seed<k>/. The table: python recipes/detach_results.py $RESULTS
 #
-# DRY_RUN=1 prints the commands instead of running them. Tiny run (tests/test_recipes_sim.py): METHODS="detach_t1 monolithic" SEEDS=1 DEMOS=1 STEPS=4 EVAL_EPISODES=1 \
+# DRY_RUN=1 prints the commands instead of running them. Tiny run (tests/recipes/test_recipes_sim.py): METHODS="detach_t1 monolithic" SEEDS=1 DEMOS=1 STEPS=4 EVAL_EPISODES=1 \
 #   TASKS=reach-v3,push-v3 SMALL=1 OUT=<dir> RESULTS=<dir> bash recipes/detach_mt10.sh
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

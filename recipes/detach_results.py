@@ -8,7 +8,7 @@ and prints one markdown
 table: per method the seeds, the success rate over all tasks (mean +- std over seeds) and each task's success
 rate (mean over seeds). Methods are printed in the order given (default: the recipe's order, then any others
 found). With --page, the table also replaces the one between the page's `<!-- table: <results> -->` and `<!--
-end table -->` lines (tests/test_result_printers.py checks that every such block is what this prints).
+end table -->` lines (tests/recipes/test_result_printers.py checks that every such block is what this prints).
 """
 
 import argparse

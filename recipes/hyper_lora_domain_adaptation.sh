@@ -31,7 +31,7 @@
 #   $RESULTS/<base>/parameter_match.json                            MT-LoRA's matched rank and both counts
 # The tables and the learning-curve plot: python recipes/hyper_lora_results.py $RESULTS --plot_dir $RESULTS
 #
-# DRY_RUN=1 prints the commands instead of running them. Tiny run (tests/test_recipes_sim.py):
+# DRY_RUN=1 prints the commands instead of running them. Tiny run (tests/recipes/test_recipes_sim.py):
 #   BASES=detach SMALL=1 SOURCE_TASKS=reach-v3 TARGET_TRAIN_TASKS=drawer-close-v3,button-press-v3 \
 #   TARGET_HELDOUT_TASKS=window-close-v3 SOURCE_EPISODES=1 TARGET_EPISODES=1 BASE_STEPS=4 ADAPT_STEPS=4 \
 #   CURVE_EVERY=2 EVAL_EPISODES=2 SEEDS=1000 METHODS="pretrained mt_lora_matched hyper_lora_tf" OUT=<dir> \

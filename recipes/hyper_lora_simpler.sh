@@ -23,7 +23,7 @@
 # results: $RESULTS/<base type>/<method>/seed<k>/{train_tasks,heldout_tasks}/eval_info.json, the table:
 #   python recipes/hyper_lora_results.py $RESULTS
 #
-# DRY_RUN=1 prints the commands instead of running them. Tiny run (tests/test_recipes_sim.py): SMALL=1 DEVICE=cpu \
+# DRY_RUN=1 prints the commands instead of running them. Tiny run (tests/recipes/test_recipes_sim.py): SMALL=1 DEVICE=cpu \
 #   SOURCE_TASKS=PickCube-v1 TARGET_TRAIN_TASKS=PushCube-v1 TARGET_HELDOUT_TASKS=PullCube-v1 EPISODES=1 \
 #   BASE_STEPS=2 ADAPT_STEPS=2 CURVE_EVERY=0 BATCH_SIZE=4 EVAL_EPISODES=1 EPISODE_LENGTH=5 SEEDS="1000 1001" \
 #   METHODS="pretrained hyper_lora_tf_dropout" OUT=<dir> bash recipes/hyper_lora_simpler.sh

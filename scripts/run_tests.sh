@@ -16,7 +16,7 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}" HF_HOME="${HF_HOME:-$ROOT/.cache/huggingface}"
 PYTEST_ARGS=(-q -p no:cacheprovider --timeout=1200 --durations=15 -rs)  # -rs: every skip is listed with its reason
-SUITE07=(tests/release tests/test_cheetah_vel.py -m "not slow")
+SUITE07=(tests/release tests/envs/cheetah_vel/test_cheetah_vel.py -m "not slow")
 
 run_044() { .venv/bin/python -m pytest "${PYTEST_ARGS[@]}" "$@"; }
 # pytest's console script, not `python -m pytest`: the repository root must not be on sys.path, so the tests import

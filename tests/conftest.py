@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+# The checkout the tests run from: recipes/, bench/, docs/ and the package sources are read from it.
+REPO_ROOT = Path(__file__).resolve().parent.parent
 # Verdict of scripts/probe_maniskill_renderer.py, written by the set-up: `ok` or `unavailable: <error>`.
 MANISKILL_RENDERER = Path(sys.prefix) / ".maniskill-renderer"
 

@@ -51,8 +51,8 @@ PARAPHRASE_SET = "metaworld"
 def default_render_size(observation_size: int) -> int:
     """Twice the policy's resolution, at least 256: on software OpenGL a Meta-World frame costs about the same
     up to 256 px (drawing the meshes dominates), and from there the resized frame is within 1/255 mean
-    absolute error of LeRobot's 480x480 frame resized alike (tests/test_metaworld_env.py,
-    tests/test_record_metaworld.py).
+    absolute error of LeRobot's 480x480 frame resized alike (tests/envs/metaworld/test_metaworld_env.py,
+    tests/envs/metaworld/test_record_metaworld.py).
     """
     return max(2 * observation_size, 256)
 

@@ -9,6 +9,7 @@ import pytest
 import torch
 from conftest import (
     RECORDED_TASKS,
+    REPO_ROOT,
     SAC_ZOO_EPISODE_LENGTH,
     SAC_ZOO_STEPS,
     SAC_ZOO_TASKS,
@@ -353,9 +354,8 @@ def test_policy_package_imports_no_simulator_or_rl_library():
     """What acting needs (format, featurizer, the policy) imports neither stable-baselines3 nor an env
     plugin."""
     import ast
-    from pathlib import Path
 
-    package = Path(__file__).resolve().parents[1] / "policies" / "lerobot_policy_hyper" / "gen_hyprl"
+    package = REPO_ROOT / "policies" / "lerobot_policy_hyper" / "gen_hyprl"
     for path in package.rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             names = (

@@ -1,6 +1,6 @@
 """The Gen-HypRL results: how lerobot-eval outputs become table rows, the PCA number, which zoo rollouts a
-split reads, and the printers run on results folders (the smoke runs' outputs kept under tests/fixtures, and
-every committed docs/results/gen_hyprl_*/ folder)."""
+split reads, and the printers run on results folders (the smoke runs' outputs kept under
+tests/recipes/fixtures, and every committed docs/results/gen_hyprl_*/ folder)."""
 
 import importlib.util
 import json
@@ -12,17 +12,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import REPO_ROOT
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_hyper.eval_results import page_table_block
 from lerobot_hyper_envs.cheetah_vel import VELOCITIES, instruction_for_velocity
 from lerobot_hyper_envs.cheetah_vel.tasks import SPLITS
 
-ROOT = Path(__file__).resolve().parents[1]
-RECIPES = ROOT / "recipes"
+RECIPES = REPO_ROOT / "recipes"
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 COMMITTED = sorted(
-    p for p in (ROOT / "docs" / "results").glob("gen_hyprl_*") if (p / "settings.json").is_file()
+    p for p in (REPO_ROOT / "docs" / "results").glob("gen_hyprl_*") if (p / "settings.json").is_file()
 )
 
 
@@ -236,9 +236,9 @@ def test_printers_render_the_committed_results(folder):
 def test_readme_and_docs_pages_show_what_the_printers_print_from_the_committed_results(monkeypatch):
     printers = {"hyper_lora_da": recipe_module("hyper_lora_results").results_tables}  # by results folder name
     detach_table = recipe_module("detach_results").results_table
-    monkeypatch.chdir(ROOT)  # the pages name their results folders relative to the repository
+    monkeypatch.chdir(REPO_ROOT)  # the pages name their results folders relative to the repository
     checked = set()
-    for page in [ROOT / "README.md", *sorted((ROOT / "docs" / "results").glob("*.md"))]:
+    for page in [REPO_ROOT / "README.md", *sorted((REPO_ROOT / "docs" / "results").glob("*.md"))]:
         text = page.read_text()
         for results in re.findall(r"<!-- table: (\S+) -->", text):
             (shown,) = [m.group(2) for m in page_table_block(results).finditer(text)]

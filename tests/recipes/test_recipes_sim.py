@@ -7,8 +7,9 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from conftest import REPO_ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
+RECIPES = REPO_ROOT / "recipes"
 
 
 def run_recipe(name: str, out: Path, **sizes) -> str:
@@ -19,7 +20,7 @@ def run_recipe(name: str, out: Path, **sizes) -> str:
         "SMALL": "1",
         **{k: str(v) for k, v in sizes.items()},
     }
-    result = subprocess.run(["bash", str(ROOT / "recipes" / name)], capture_output=True, text=True, env=env)
+    result = subprocess.run(["bash", str(RECIPES / name)], capture_output=True, text=True, env=env)
     assert result.returncode == 0, f"{name} failed:\n{result.stdout[-4000:]}\n{result.stderr[-6000:]}"
     return result.stdout
 
@@ -189,7 +190,7 @@ def test_make_demo_default_shows_a_working_policy(tmp_path):
 
     env = {**os.environ, "OUT": str(tmp_path)}
     result = subprocess.run(
-        ["bash", str(ROOT / "recipes" / "detach_metaworld.sh")], capture_output=True, text=True, env=env
+        ["bash", str(RECIPES / "detach_metaworld.sh")], capture_output=True, text=True, env=env
     )
     assert result.returncode == 0, f"{result.stdout[-4000:]}\n{result.stderr[-6000:]}"
     per_task = re.findall(r"^(\S+)\s+success\s+([\d.]+)% \((\d+)/(\d+)\)$", result.stdout, re.M)
@@ -258,18 +259,18 @@ def test_gen_hyprl_recipe_runs_the_protocol_and_resumes(recipe, domain, tmp_path
         "OUT": str(tmp_path),
         "SMOKE": "1",
         "SEEDS": "0",
-        "PATH": f"{ROOT / '.venv' / 'bin'}:" + os.environ["PATH"],
+        "PATH": f"{REPO_ROOT / '.venv' / 'bin'}:" + os.environ["PATH"],
     }
     if domain == "cheetah_vel":
         # One training split: a nested ablation split runs the same commands on fewer velocities again.
         env["SPLITS"] = "1,3,8"
-    first = subprocess.run(["bash", str(ROOT / "recipes" / recipe)], capture_output=True, text=True, env=env)
+    first = subprocess.run(["bash", str(RECIPES / recipe)], capture_output=True, text=True, env=env)
     assert first.returncode == 0, f"{recipe} failed:\n{first.stdout[-4000:]}\n{first.stderr[-6000:]}"
     settings = json.loads((tmp_path / "results" / "settings.json").read_text())
     assert settings["domain"] == domain
     infos = sorted((tmp_path / "results" / "runs").rglob("eval_info.json"))
     assert infos and all(json.loads(path.read_text())["overall"]["n_episodes"] > 0 for path in infos)
     assert "`paper`" in first.stdout and "`before`" in first.stdout
-    again = subprocess.run(["bash", str(ROOT / "recipes" / recipe)], capture_output=True, text=True, env=env)
+    again = subprocess.run(["bash", str(RECIPES / recipe)], capture_output=True, text=True, env=env)
     assert again.returncode == 0, again.stderr[-4000:]
     assert "Start offline training" not in again.stderr + again.stdout and "`paper`" in again.stdout

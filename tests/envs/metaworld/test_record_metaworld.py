@@ -110,7 +110,8 @@ def test_first_frame_is_what_the_eval_env_resets_to(two_task_dataset):
 @pytest.mark.slow
 def test_saved_frames_are_close_to_lerobots_resized_frames(two_task_dataset):
     """The frames LeRobot's own Meta-World env renders (480x480, 4x multisampling, 4096 shadow map), resized
-    as the policies resize them, within the tolerance the eval env is held to (tests/test_metaworld_env.py).
+    as the policies resize them, within the tolerance the eval env is held to
+    (tests/envs/metaworld/test_metaworld_env.py).
     """
     dataset = two_task_dataset
     episode_of_frame = column(dataset, "episode_index").tolist()

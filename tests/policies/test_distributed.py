@@ -14,11 +14,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import SMALL_DETACH_OVERRIDES, make_tiny_dataset
+from conftest import REPO_ROOT, SMALL_DETACH_OVERRIDES, make_tiny_dataset
 from lora_bases import save_base_checkpoint, tiny_act_config, tiny_detach_config
 
 BIN = Path(sys.executable).parent
-CHECK_SCRIPT = Path(__file__).resolve().parent.parent / "bench" / "check_ddp_ranks.py"
+CHECK_SCRIPT = REPO_ROOT / "bench" / "check_ddp_ranks.py"
 ACCELERATE_TWO_CPU_RANKS = [
     BIN / "accelerate",
     "launch",
@@ -28,7 +28,7 @@ ACCELERATE_TWO_CPU_RANKS = [
     "--main_process_port=0",  # a free port: other runs may hold accelerate's default 29500
 ]
 REPO_ID = "local/tiny"
-# gen_hyprl at test size (as tests/test_gen_hyprl.py); lists in draccus' JSON syntax.
+# gen_hyprl at test size (as tests/policies/gen_hyprl/test_gen_hyprl.py); lists in draccus' JSON syntax.
 GEN_HYPRL_SMALL = [
     "--policy.autoencoder_latent_dim=32",
     "--policy.embedding_dim=8",

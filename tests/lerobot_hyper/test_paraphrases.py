@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import SMALL_DETACH_OVERRIDES, TINY_TASKS, make_tiny_dataset
+from conftest import REPO_ROOT, SMALL_DETACH_OVERRIDES, TINY_TASKS, make_tiny_dataset
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.metaworld import TASK_DESCRIPTIONS
 
@@ -26,8 +26,7 @@ from lerobot_hyper_envs.metaworld.splits import MT50
 from lerobot_policy_hyper.detach.configuration_detach import DetachConfig
 from lerobot_policy_hyper.detach.modeling_detach import DetachPolicy
 
-ROOT = Path(__file__).resolve().parents[1]
-RECIPE = ROOT / "recipes" / "detach_parameter_manifold.py"
+RECIPE = REPO_ROOT / "recipes" / "detach_parameter_manifold.py"
 BIN = Path(sys.executable).parent
 FIELD = "--policy.train_paraphrases"
 STATE_FEATURES = {"observation.state": PolicyFeature(FeatureType.STATE, (4,))}
@@ -90,9 +89,9 @@ def test_the_wheel_ships_the_paraphrases(tmp_path):
     source = tmp_path / "source"
     source.mkdir()
     for name in ("pyproject.toml", "README.md"):
-        shutil.copy(ROOT / name, source / name)
+        shutil.copy(REPO_ROOT / name, source / name)
     for folder in ("lerobot_hyper", "policies", "envs"):
-        shutil.copytree(ROOT / folder, source / folder, ignore=shutil.ignore_patterns("__pycache__"))
+        shutil.copytree(REPO_ROOT / folder, source / folder, ignore=shutil.ignore_patterns("__pycache__"))
     subprocess.run(
         [
             sys.executable,

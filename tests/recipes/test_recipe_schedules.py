@@ -19,12 +19,11 @@ from pathlib import Path
 import draccus
 import pytest
 import torch
+from conftest import REPO_ROOT
 from lerobot.configs.train import TrainPipelineConfig
 from lerobot.configs.types import FeatureType, PolicyFeature
 
 import lerobot_policy_hyper  # noqa: F401  registers the policy types the recipes train
-
-ROOT = Path(__file__).resolve().parent.parent
 
 RECIPES = {
     "detach_libero90.sh": {"TRAIN_EPISODES": "all", "TRAIN_TASK_IDS": "[0]", "HELD_OUT_TASK_IDS": "[0]"},
@@ -59,7 +58,7 @@ def train_commands(recipe: str, environment: dict, tmp_path: Path) -> list[list[
         **environment,
     }
     printed = subprocess.run(
-        ["bash", str(ROOT / "recipes" / recipe)], env=env, capture_output=True, text=True, check=True
+        ["bash", str(REPO_ROOT / "recipes" / recipe)], env=env, capture_output=True, text=True, check=True
     ).stdout
     return [shlex.split(line)[1:] for line in printed.splitlines() if "lerobot-train" in line.split(" ")[0]]
 

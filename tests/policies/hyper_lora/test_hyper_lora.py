@@ -2,7 +2,7 @@
 real CLIs.
 
 Measured trainable parameter counts are printed (run with -s); at the paper's scale they are compared with
-MT-LoRA's in tests/test_mt_lora.py.
+MT-LoRA's in tests/policies/mt_lora/test_mt_lora.py.
 """
 
 import json
