@@ -44,6 +44,17 @@ def pytest_collection_modifyitems(config, items):
         for group, skip in skips.items():
             if group in item.keywords:
                 item.add_marker(skip)
+    items.sort(key=start_order)
+
+
+def start_order(item) -> int:
+    """Longest first, so that parallel workers (pytest-xdist, `make test`) end together instead of one worker
+    running a recipe of several minutes after the others are done: tests/recipes/ (whole recipes and their
+    dry runs), then the other `slow` tests, then the rest, each in collection order (a stable sort; every
+    worker sorts alike)."""
+    if item.path.parent.name == "recipes":
+        return 0
+    return 1 if "slow" in item.keywords else 2
 
 
 @pytest.fixture(scope="module")
