@@ -42,8 +42,9 @@ if [ $# -gt 0 ]; then
 fi
 lint .venv
 # Each suite runs in pytest-xdist workers, one per core (at most 4), one torch thread each: most of a test's time is
-# single-threaded (subprocess start-up, LeRobot's imports, simulator steps), so the workers nearly divide the wall
-# time by their number, where more torch threads per test would only wait on each other.
+# single-threaded (subprocess start-up, LeRobot's imports, simulator steps), so workers shorten the wall time, where
+# more torch threads per test would only wait on each other. Less than by their number: each test also slows down
+# beside the others (subprocesses and simulators share the cores).
 # The cores this process may run on (not `nproc`, which reports OMP_NUM_THREADS instead where it is set).
 CORES="$(.venv/bin/python -c 'import os; print(len(os.sched_getaffinity(0)))')"
 WORKERS="${TEST_WORKERS:-$(( CORES < 4 ? CORES : 4 ))}"
