@@ -3,7 +3,8 @@
 For each mode it records the same tasks and episodes and prints the share of the recording's time spent in:
 rendering (MuJoCo's renderer and reading its pixels), resizing frames, simulating (Meta-World's step and
 reset, the scripted expert), LeRobot's dataset writing (`add_frame`, `save_episode`, and inside it
-`embed_images`, a per-row `datasets.map` LeRobot runs even for datasets without images), and the rest.
+`embed_images`, a per-row `datasets.map` the package's writer skips for datasets without images), and the
+rest.
 
     python bench/profile_recording.py                     # pixels at 64 px and state only, 2 tasks x 3
     episodes

@@ -24,6 +24,13 @@ def lerobot_metaworld_module() -> ModuleType:
     return importlib.import_module(name)
 
 
+def episode_saving_module() -> ModuleType:
+    """The module whose `embed_images` `LeRobotDataset.save_episode` calls (LeRobot 0.7 moved episode writing
+    into `lerobot.datasets.dataset_writer`)."""
+    name = "lerobot.datasets.dataset_writer" if LEROBOT_07 else "lerobot.datasets.lerobot_dataset"
+    return importlib.import_module(name)
+
+
 def dataset_to_policy_features(features: dict) -> dict:
     if LEROBOT_07:
         from lerobot.utils.feature_utils import dataset_to_policy_features as convert

@@ -22,9 +22,12 @@ rest, the same for all of them:
   or of an interrupted run (without `--resume=true`) is an error, not overwritten. A staging folder that this
   run created and that holds no finished work is removed.
 - The summary table (per task or file: recorded, failed, frames) printed at the end of every run.
+- Speed: LeRobot's `save_episode` skips `embed_images` for episodes without image columns
+  (`skip_embedding_without_images`).
 """
 
 import dataclasses
+import functools
 import json
 import logging
 import shutil
@@ -32,6 +35,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from datasets.features.features import require_storage_embed
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.datasets.video_utils import VideoEncodingManager
 from lerobot.utils.constants import HF_LEROBOT_HOME
@@ -40,6 +44,7 @@ from lerobot_hyper.deprecated_flags import renamed_settings
 from lerobot_hyper.errors import ConfigError
 from lerobot_hyper.files import write_text_atomically
 from lerobot_hyper.interrupts import Interrupted, signals_deferred, stop_after_current_step
+from lerobot_hyper.lerobot_compat import episode_saving_module
 
 STAGING_SUFFIX = ".partial"
 PROGRESS_FILE = "progress.json"
@@ -140,6 +145,31 @@ def _write_json(path: Path, data: dict) -> None:
     write_text_atomically(path, json.dumps(data, indent=2))
 
 
+def embed_images_where_needed(embed_images):
+    """`embed_images` (LeRobot's), skipped for a table with no column to embed (images, audio).
+
+    LeRobot's is a row-by-row `datasets.map` of `embed_table_storage`, which returns every column that does
+    not `require_storage_embed` as it is: on a state-only episode it changes nothing and takes half the
+    recording's time (bench/profile_recording.py).
+    """
+
+    @functools.wraps(embed_images)
+    def embed(dataset):
+        if not any(require_storage_embed(feature) for feature in dataset.features.values()):
+            return dataset
+        return embed_images(dataset)
+
+    embed.skips_tables_without_images = True
+    return embed
+
+
+def skip_embedding_without_images() -> None:
+    """Make LeRobot's `save_episode` call `embed_images_where_needed`; idempotent."""
+    module = episode_saving_module()
+    if not getattr(module.embed_images, "skips_tables_without_images", False):
+        module.embed_images = embed_images_where_needed(module.embed_images)
+
+
 class DatasetWriter:
     """Use as a context manager; per source episode of `pending(...)` (iterated through `until_stopped`):
     frames go to `add_frame`, then `finish_episode` saves or drops them and records the episode as
@@ -186,6 +216,7 @@ class DatasetWriter:
             self.staging.mkdir(parents=True)
             self.created_staging = True
             _write_json(self.staging / PROGRESS_FILE, self._progress(complete=False))
+        skip_embedding_without_images()
         if self.dataset is None:
             self.dataset = LeRobotDataset.create(
                 repo_id=self.spec.repo_id,

@@ -10,7 +10,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import datasets
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -19,7 +21,9 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
 
 from lerobot_hyper.errors import ConfigError
 from lerobot_hyper.images import resize_uint8_hwc
-from lerobot_hyper_envs.dataset_writer import OutputDatasetConfig
+from lerobot_hyper.lerobot_compat import episode_saving_module
+from lerobot_hyper_envs import dataset_writer
+from lerobot_hyper_envs.dataset_writer import OutputDatasetConfig, embed_images_where_needed
 from lerobot_hyper_envs.metaworld.env import NEW_ROLLOUT_OPTION, MetaworldTaskEnv
 from lerobot_hyper_envs.metaworld.record import (
     FPS,
@@ -153,6 +157,47 @@ def test_state_only_recording_has_no_camera_and_never_renders(tmp_path, monkeypa
     assert not any(key.startswith(OBS_IMAGE) for key in dataset.meta.features)
     env_state = column(dataset, OBS_ENV_STATE)
     torch.testing.assert_close(env_state[:, :4], column(dataset, OBS_STATE))
+
+
+def test_embedding_is_skipped_only_for_tables_without_images():
+    embedded = []
+
+    def embed_images(dataset):
+        embedded.append(list(dataset.features))
+        return dataset
+
+    embed = embed_images_where_needed(embed_images)
+    state = datasets.Dataset.from_dict({"observation.state": [[0.0, 1.0]]})
+    assert embed(state) is state and embedded == []
+    features = datasets.Features({"observation.image": datasets.Image(), "index": datasets.Value("int64")})
+    image = np.zeros((4, 4, 3), dtype=np.uint8)
+    with_image = datasets.Dataset.from_dict({"observation.image": [image], "index": [0]}, features=features)
+    embed(with_image)
+    assert embedded == [["observation.image", "index"]]
+
+
+def test_state_only_episodes_are_saved_as_lerobots_own_save_episode_saves_them(tmp_path, monkeypatch):
+    def recorded_table(root):
+        record(
+            MetaworldRecordConfig(
+                env=MetaworldTasksConfig(task="reach-v3"),
+                dataset=OutputDatasetConfig(root=root),
+                episodes_per_task=2,
+                obs_type="agent_pos",
+                full_state=True,
+            )
+        )
+        return pq.read_table(root / "data" / "chunk-000" / "file-000.parquet")
+
+    module = episode_saving_module()
+    skipping = recorded_table(tmp_path / "skipping")
+    assert module.embed_images.skips_tables_without_images
+    # LeRobot's own embed_images, as save_episode calls it without this package.
+    monkeypatch.setattr(module, "embed_images", module.embed_images.__wrapped__)
+    monkeypatch.setattr(dataset_writer, "skip_embedding_without_images", lambda: None)
+    embedding = recorded_table(tmp_path / "embedding")
+    assert set(skipping["episode_index"].to_pylist()) == {0, 1}
+    assert skipping.equals(embedding)
 
 
 @pytest.mark.slow
