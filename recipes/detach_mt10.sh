@@ -14,9 +14,10 @@
 # OBS=state (default): the 39-d Meta-World state (+ the 4-d hand state), nothing rendered; OBS=pixels: the 64 px agent
 # view + the 4-d state.
 #
-# Resumable: each (method, seed) trains in $OUT/train/<method>/seed<k>; a rerun resumes an unfinished run from its
-# last checkpoint (lerobot-train --resume=true), skips finished ones, and evaluates only runs without a result. Each
-# run's eval_info.json is copied to $RESULTS/<method>/seed<k>/. The table: python recipes/detach_results.py $RESULTS
+# Resumable: each (method, seed) trains in $OUT/train/<method>/seed<k> ($OUT/train_paraphrase_trained/... with
+# TRAIN_PARAPHRASES); a rerun resumes an unfinished run from its last checkpoint (lerobot-train --resume=true), skips
+# finished ones, and evaluates only runs without a result. Each run's eval_info.json is copied to
+# $RESULTS/<method>/seed<k>/. The table: python recipes/detach_results.py $RESULTS
 #
 # DRY_RUN=1 prints the commands instead of running them. Tiny run (tests/recipes/test_recipes_sim.py): METHODS="detach_t1 monolithic" SEEDS=1 DEMOS=1 STEPS=4 EVAL_EPISODES=1 \
 #   TASKS=reach-v3,push-v3 SMALL=1 OUT=<dir> RESULTS=<dir> bash recipes/detach_mt10.sh
@@ -35,10 +36,18 @@ EVAL_EPISODES="${EVAL_EPISODES:-20}"
 METHODS="${METHODS:-detach_t3 detach_t1 win_only no_win hyperzero monolithic act}"
 SEEDS="${SEEDS:-1000 1001}"
 OUT="${OUT:-$ROOT/outputs/detach_mt10_$OBS}"
+# TRAIN_PARAPHRASES=metaworld: train the language-conditioned methods with each sample's instruction replaced by
+# one of its task's training paraphrases (--policy.train_paraphrases, the paper's Table 4 protocol), at most
+# PARAPHRASES_PER_BATCH distinct ones per instruction and batch (--policy.train_paraphrases_per_batch; empty: a
+# draw per sample, as the paper, about 10x detach's step time here: bench/bench_paraphrase_training.py), into runs
+# and results of their own (_paraphrase_trained).
+TRAIN_PARAPHRASES="${TRAIN_PARAPHRASES:-}"
+PARAPHRASES_PER_BATCH="${PARAPHRASES_PER_BATCH-2}"
+TRAINED="$([ -z "$TRAIN_PARAPHRASES" ] || echo _paraphrase_trained)"
 # INSTRUCTIONS=unseen_paraphrase: evaluate with each episode's instruction replaced by one of its task's unseen
 # paraphrases (--env.instruction_type; Table 4's robustness), into results and eval folders of their own.
 INSTRUCTIONS="${INSTRUCTIONS:-original}"
-SUFFIX="$([ "$INSTRUCTIONS" = original ] || echo "_$INSTRUCTIONS")"
+SUFFIX="$TRAINED$([ "$INSTRUCTIONS" = original ] || echo "_$INSTRUCTIONS")"
 RESULTS="${RESULTS:-$ROOT/docs/results/detach_mt10_$OBS$SUFFIX}"
 NUM_WORKERS="${NUM_WORKERS:-1}"
 export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
@@ -60,6 +69,10 @@ if [ "${SMALL:-0}" = 1 ]; then
     --policy.target_hidden_dim=16 --policy.target_num_hidden_layers=1 --policy.token_dim=16 --policy.win_num_layers=1
     --policy.image_size=32)
 fi
+if [ -n "$TRAIN_PARAPHRASES" ]; then
+  DETACH+=(--policy.train_paraphrases="$TRAIN_PARAPHRASES")
+  [ -z "$PARAPHRASES_PER_BATCH" ] || DETACH+=(--policy.train_paraphrases_per_batch="$PARAPHRASES_PER_BATCH")
+fi
 method_args() {
   case "$1" in
     detach_t3) echo "${DETACH[*]} --policy.num_refinement_steps=3";;
@@ -69,11 +82,17 @@ method_args() {
     hyperzero) echo "${DETACH[*]} --policy.hypernetwork=hyperzero --policy.num_refinement_steps=0";;
     monolithic) echo "${DETACH[*]} --policy.hypernetwork=monolithic";;
     # ACT at a CPU size (LeRobot's defaults are a 51M-parameter model): 128-d, 4 heads, feed-forward 512.
-    act) echo "--policy.type=act --policy.chunk_size=1 --policy.n_action_steps=1 --policy.dim_model=128
+    act)
+      if [ -n "$TRAIN_PARAPHRASES" ]; then
+        echo "METHODS: act reads no instruction; TRAIN_PARAPHRASES trains the language-conditioned methods" >&2
+        return 2
+      fi
+      echo "--policy.type=act --policy.chunk_size=1 --policy.n_action_steps=1 --policy.dim_model=128
       --policy.n_heads=4 --policy.dim_feedforward=512";;
     *) echo "unknown method '$1' (METHODS)" >&2; return 2;;
   esac
 }
+for method in $METHODS; do method_args "$method" >/dev/null; done  # a bad METHODS entry fails before any run
 # One optimiser and schedule for every method (not each policy's preset): AdamW, cosine decay over the run's steps.
 OPTIM=(--use_policy_training_preset=false --optimizer.type=adamw --optimizer.lr="$LR" --optimizer.weight_decay=1e-4
   --optimizer.grad_clip_norm=10 --scheduler.type=cosine_decay_with_warmup --scheduler.num_warmup_steps=0
@@ -96,7 +115,7 @@ finished_step() {  # a run directory -> the step of its last checkpoint (0 if no
 for method in $METHODS; do
   seeds_var="SEEDS_$method"
   for seed in ${!seeds_var:-$SEEDS}; do
-    run="$OUT/train/$method/seed$seed"
+    run="$OUT/train$TRAINED/$method/seed$seed"
     done_step="$(finished_step "$run")"
     if [ "$done_step" -ge "$STEPS" ]; then
       echo "== $method seed $seed: trained ($done_step steps)"

@@ -113,3 +113,23 @@ def test_recipe_decays_its_learning_rate_over_its_own_steps(recipe, tmp_path):
         assert adapters, f"{recipe} adapts nothing"
         for args in adapters:
             check_schedule(recipe, args)
+
+
+def test_mt10_paraphrase_training_reaches_the_policy_config_and_runs_apart(tmp_path):
+    environment = {"METHODS": "detach_t1 monolithic", "SEEDS": "1000", "TRAIN_PARAPHRASES": "metaworld"}
+    commands = train_commands("detach_mt10.sh", environment, tmp_path)
+    assert len(commands) == 2
+    for args in commands:
+        cfg = draccus.parse(TrainPipelineConfig, args=args)
+        assert cfg.policy.train_paraphrases == "metaworld"
+        assert cfg.policy.train_paraphrases_per_batch == 2
+        assert cfg.output_dir.parent.parent == tmp_path / "out" / "train_paraphrase_trained"
+    failed = subprocess.run(
+        ["bash", str(REPO_ROOT / "recipes" / "detach_mt10.sh")],
+        env={**os.environ, **environment, "DRY_RUN": "1", "METHODS": "monolithic act", "OUT": str(tmp_path)},
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert failed.returncode != 0 and "lerobot-train" not in failed.stdout
+    assert failed.stderr.strip().splitlines()[-1].startswith("METHODS: act reads no instruction")
