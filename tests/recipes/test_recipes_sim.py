@@ -261,16 +261,20 @@ def test_gen_hyprl_recipe_runs_the_protocol_and_resumes(recipe, domain, tmp_path
         "SEEDS": "0",
         "PATH": f"{REPO_ROOT / '.venv' / 'bin'}:" + os.environ["PATH"],
     }
+    methods = ["paper", "before"]
     if domain == "cheetah_vel":
-        # One training split: a nested ablation split runs the same commands on fewer velocities again.
-        env["SPLITS"] = "1,3,8"
+        # One training split (a nested ablation split runs the same commands on fewer velocities again) and
+        # one method: `before` differs from `paper` in two flags of the same commands, run by the Meta-World
+        # recipe.
+        env["SPLITS"], env["METHODS"] = "1,3,8", "paper"
+        methods = ["paper"]
     first = subprocess.run(["bash", str(RECIPES / recipe)], capture_output=True, text=True, env=env)
     assert first.returncode == 0, f"{recipe} failed:\n{first.stdout[-4000:]}\n{first.stderr[-6000:]}"
     settings = json.loads((tmp_path / "results" / "settings.json").read_text())
     assert settings["domain"] == domain
     infos = sorted((tmp_path / "results" / "runs").rglob("eval_info.json"))
     assert infos and all(json.loads(path.read_text())["overall"]["n_episodes"] > 0 for path in infos)
-    assert "`paper`" in first.stdout and "`before`" in first.stdout
+    assert all(f"`{method}`" in first.stdout for method in methods)
     again = subprocess.run(["bash", str(RECIPES / recipe)], capture_output=True, text=True, env=env)
     assert again.returncode == 0, again.stderr[-4000:]
     assert "Start offline training" not in again.stderr + again.stdout and "`paper`" in again.stdout
