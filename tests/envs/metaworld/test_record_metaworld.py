@@ -136,13 +136,9 @@ def test_saved_frames_are_close_to_lerobots_resized_frames(two_task_dataset):
         assert mean_abs_diff < 1.0 and psnr > 35, (task, mean_abs_diff, psnr)  # here about 0.5 and 47 dB
 
 
-def test_state_only_recording_has_no_camera_and_never_renders(tmp_path, monkeypatch):
-    def no_render(self):
-        raise AssertionError("a state-only recording rendered a frame")
-
-    monkeypatch.setattr(MetaworldTaskEnv, "_camera_frame", no_render)
-    root = tmp_path / "state"
-    (summary,) = record(
+def record_reach_state_only(root):
+    """Two reach-v3 episodes, state only (no camera, the 39-d state too), into `root`."""
+    return record(
         MetaworldRecordConfig(
             env=MetaworldTasksConfig(task="reach-v3"),
             dataset=OutputDatasetConfig(root=root),
@@ -151,6 +147,15 @@ def test_state_only_recording_has_no_camera_and_never_renders(tmp_path, monkeypa
             full_state=True,
         )
     )
+
+
+def test_state_only_recording_has_no_camera_and_never_renders(tmp_path, monkeypatch):
+    def no_render(self):
+        raise AssertionError("a state-only recording rendered a frame")
+
+    monkeypatch.setattr(MetaworldTaskEnv, "_camera_frame", no_render)
+    root = tmp_path / "state"
+    (summary,) = record_reach_state_only(root)
     assert summary.recorded == 2
     dataset = LeRobotDataset("local/metaworld_reach-v3", root=root)
     assert set(dataset.meta.features) >= {OBS_STATE, OBS_ENV_STATE, ACTION}
@@ -178,15 +183,7 @@ def test_embedding_is_skipped_only_for_tables_without_images():
 
 def test_state_only_episodes_are_saved_as_lerobots_own_save_episode_saves_them(tmp_path, monkeypatch):
     def recorded_table(root):
-        record(
-            MetaworldRecordConfig(
-                env=MetaworldTasksConfig(task="reach-v3"),
-                dataset=OutputDatasetConfig(root=root),
-                episodes_per_task=2,
-                obs_type="agent_pos",
-                full_state=True,
-            )
-        )
+        record_reach_state_only(root)
         return pq.read_table(root / "data" / "chunk-000" / "file-000.parquet")
 
     module = episode_saving_module()
