@@ -8,15 +8,15 @@
 #   bash scripts/run_tests.sh <pytest args>              those tests in .venv (LeRobot 0.4.4)
 #   LEROBOT=0.7 bash scripts/run_tests.sh <pytest args>  those tests in .venv07 (LeRobot 0.7.1)
 #
-# The 0.7 suite is tests/release (install, discovery, the CLI workflow of every policy type) plus the tests below
-# that do not depend on the LeRobot release; the 0.4.4 suite is every test but tests/release/test_workflow.py,
-# whose workflow the per-policy tests cover there.
+# The 0.7 suite is tests/release (install, discovery, the CLI workflow of every policy type), the envs as LeRobot
+# 0.7 builds them (tests/envs/test_envhub.py) and the Cheetah-Vel tests that do not depend on the LeRobot release;
+# the 0.4.4 suite is every test but tests/release/test_workflow.py, whose workflow the per-policy tests cover there.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}" HF_HOME="${HF_HOME:-$ROOT/.cache/huggingface}"
 PYTEST_ARGS=(-q -p no:cacheprovider --timeout=1200 --durations=15 -rs)  # -rs: every skip is listed with its reason
-SUITE07=(tests/release tests/envs/cheetah_vel/test_cheetah_vel.py -m "not slow")
+SUITE07=(tests/release tests/envs/test_envhub.py tests/envs/cheetah_vel/test_cheetah_vel.py -m "not slow")
 
 run_044() { .venv/bin/python -m pytest "${PYTEST_ARGS[@]}" "$@"; }
 # pytest's console script, not `python -m pytest`: the repository root must not be on sys.path, so the tests import

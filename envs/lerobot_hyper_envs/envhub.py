@@ -22,6 +22,14 @@ EnvHub reads the per-env factories from the returned vector envs, and calls the 
 every task it builds, so each sub-env is a `DeferredEnv`, which builds its simulator at its first reset:
 building the vector envs costs one simulator per task (to read its spaces, `prototype`), not one per task per
 task.
+
+LeRobot 0.7's `lerobot-eval` always records videos of 10 episodes, and takes their frames from the first
+camera observation, never from `render()`: an env that observes no camera (state-only Meta-World,
+Cheetah-Vel) would stop the evaluation ("This environment exposes no RGB observation"). So a `DeferredEnv` of
+such an env adds the frame its `render()` draws (for this package's state-only envs a blank one, unless asked
+to draw) to every observation as its camera (`pixels`: LeRobot keeps only that key's images as images), and
+the env preprocessor of a config without a camera feature (`get_env_processors`) drops it before the policy
+sees the observation.
 """
 
 import dataclasses
@@ -31,11 +39,17 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
+from lerobot.configs.types import FeatureType
 from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import OBS_IMAGE
 
 # The file EnvHub loads by path, and the options of `make_env` that name the config type.
 HUB_FILE = "envhub_env.py"
 ENV_TYPE_OPTION = "env_type"
+# The observation key of the video frame of an env that observes no camera, and the key LeRobot maps it to.
+VIDEO_FRAME = "pixels"
+VIDEO_FRAME_OBS_KEY = OBS_IMAGE
 # Options every EnvConfig has, which the envs do not take.
 _BASE_FIELDS = frozenset(f.name for f in dataclasses.fields(EnvConfig))
 
@@ -77,6 +91,30 @@ class EnvHubConfigMixin:
 
     def sim_settings(self) -> dict[str, Any]:
         return envhub_settings(self)
+
+    def get_env_processors(self):
+        """LeRobot 0.7's env pre- and postprocessor: an env without a camera feature has its video frame
+        dropped."""
+        from lerobot.processor import PolicyProcessorPipeline
+
+        observes_a_camera = any(feature.type is FeatureType.VISUAL for feature in self.features.values())
+        steps = [] if observes_a_camera else [drop_video_frame_step()]
+        return PolicyProcessorPipeline(steps=steps), PolicyProcessorPipeline(steps=[])
+
+
+def drop_video_frame_step():
+    """A processor step that removes `VIDEO_FRAME_OBS_KEY` from the observation (LeRobot 0.7's processors)."""
+    from lerobot.processor import ObservationProcessorStep
+
+    class DropVideoFrameStep(ObservationProcessorStep):
+        def observation(self, observation: dict) -> dict:
+            observation.pop(VIDEO_FRAME_OBS_KEY, None)
+            return observation
+
+        def transform_features(self, features):
+            return features
+
+    return DropVideoFrameStep()
 
 
 def config_from_options(options: dict[str, Any]) -> EnvConfig:
@@ -135,6 +173,14 @@ def _read_prototype(make: Callable[[], gym.Env]) -> EnvPrototype:
         env.close()
 
 
+def observes_a_camera(space: gym.Space) -> bool:
+    """Whether an observation space has an RGB image (HWC uint8, possibly in a nested dict: several cameras),
+    which LeRobot 0.7 draws videos from."""
+    if isinstance(space, gym.spaces.Dict):
+        return any(observes_a_camera(sub) for sub in space.spaces.values())
+    return isinstance(space, gym.spaces.Box) and space.dtype == np.uint8 and len(space.shape) == 3
+
+
 class DeferredEnv(gym.Env):
     """`make()`'s env, built at the first reset; until then it shows the attributes of `prototype(make)`."""
 
@@ -149,17 +195,25 @@ class DeferredEnv(gym.Env):
         self.task = prototype.task
         self.task_description = prototype.task_description
         self._max_episode_steps = prototype.max_episode_steps
+        self._adds_video_frame = not observes_a_camera(self.observation_space)
 
     def _built(self) -> gym.Env:
         if self._env is None:
             self._env = self._make()
         return self._env
 
+    def _with_video_frame(self, observation: dict) -> dict:
+        if self._adds_video_frame:
+            observation = {**observation, VIDEO_FRAME: self._env.render()}
+        return observation
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        return self._built().reset(seed=seed, options=options)
+        observation, info = self._built().reset(seed=seed, options=options)
+        return self._with_video_frame(observation), info
 
     def step(self, action):
-        return self._built().step(action)
+        observation, *transition = self._built().step(action)
+        return self._with_video_frame(observation), *transition
 
     def render(self):
         return self._built().render()

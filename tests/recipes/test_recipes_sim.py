@@ -97,8 +97,8 @@ def split_results(results: Path, base: str, method: str, seed: int, split: str) 
 @pytest.mark.maniskill
 def test_hyper_lora_simpler_recipe(tmp_path):
     """The whole recipe at a tiny size: record demos, pretrain the base, train Hyper-LoRA on the target task
-    for two seeds, lerobot-eval the frozen base and every adapter on the training and the held-out split in
-    ManiSkill.
+    for two seeds, lerobot-eval each adapter on the training and the held-out split in ManiSkill (the frozen
+    base's rows run the same shared commands in the domain-adaptation test below).
     """
     results = tmp_path / "results"
     printed = run_recipe(
@@ -116,14 +116,13 @@ def test_hyper_lora_simpler_recipe(tmp_path):
         EVAL_EPISODES=1,
         EPISODE_LENGTH=5,
         SEEDS="1000 1001",
-        METHODS="pretrained hyper_lora_tf_dropout",
+        METHODS="hyper_lora_tf_dropout",
     )
-    for method in ("pretrained", "hyper_lora_tf_dropout"):
-        for seed in (1000, 1001):
-            for split, task in (("train_tasks", "PushCube-v1"), ("heldout_tasks", "PullCube-v1")):
-                info = split_results(results, "detach", method, seed, split)
-                assert [row["task_group"] for row in info["per_task"]] == [task]
-                assert info["overall"]["n_episodes"] == 1
+    for seed in (1000, 1001):
+        for split, task in (("train_tasks", "PushCube-v1"), ("heldout_tasks", "PullCube-v1")):
+            info = split_results(results, "detach", "hyper_lora_tf_dropout", seed, split)
+            assert [row["task_group"] for row in info["per_task"]] == [task]
+            assert info["overall"]["n_episodes"] == 1
     checkpoint = (
         tmp_path
         / "train"
@@ -141,9 +140,9 @@ def test_hyper_lora_simpler_recipe(tmp_path):
 
 @pytest.mark.slow
 def test_hyper_lora_domain_adaptation_recipe(tmp_path):
-    """Meta-World state-only domain adaptation at a tiny size: MT-LoRA at the matched rank and Hyper-LoRA on a
-    pretrained base, each evaluated on the training, held-out and paraphrased splits, with a learning curve
-    (its last point is the training split's result)."""
+    """Meta-World state-only domain adaptation at a tiny size: the frozen base, MT-LoRA at the matched rank
+    and Hyper-LoRA on it, each evaluated on the training, held-out and paraphrased splits, with a learning
+    curve (its last point is the training split's result)."""
     results = tmp_path / "results"
     printed = run_recipe(
         "hyper_lora_domain_adaptation.sh",
@@ -160,9 +159,9 @@ def test_hyper_lora_domain_adaptation_recipe(tmp_path):
         CURVE_EVERY=2,
         EVAL_EPISODES=2,
         SEEDS=1000,
-        METHODS="mt_lora_matched hyper_lora_tf",
+        METHODS="pretrained mt_lora_matched hyper_lora_tf",
     )
-    for method in ("mt_lora_matched", "hyper_lora_tf"):
+    for method in ("pretrained", "mt_lora_matched", "hyper_lora_tf"):
         info = split_results(results, "detach", method, 1000, "heldout_tasks")
         assert [row["task_group"] for row in info["per_task"]] == ["window-close-v3"]
         assert (
@@ -177,6 +176,10 @@ def test_hyper_lora_domain_adaptation_recipe(tmp_path):
             (results / "detach" / "mt_lora_matched" / "seed1000" / "trainable_parameters.json").read_text()
         )["trainable_parameters"]
     )
+    frozen = json.loads(
+        (results / "detach" / "pretrained" / "seed1000" / "trainable_parameters.json").read_text()
+    )
+    assert frozen["trainable_parameters"] == 0 and frozen["total_parameters"] > 0
     curve = results / "detach" / "hyper_lora_tf" / "seed1000" / "learning_curve"
     assert [p.name for p in curve.iterdir()] == ["step2"]
     assert "mt_lora_matched" in printed
@@ -184,11 +187,14 @@ def test_hyper_lora_domain_adaptation_recipe(tmp_path):
 
 @pytest.mark.slow
 def test_make_demo_default_shows_a_working_policy(tmp_path):
-    """`make demo`'s recipe at its default sizes (what a newcomer runs first): it must print a success rate
-    that shows the trained policy works in the simulator, >= 80 % over its 10 episodes per task."""
+    """`make demo` as a newcomer runs it first (its recipe at its default sizes, in the set-up's LeRobot 0.7
+    venv): it must print a success rate that shows the trained policy works in the simulator, >= 80 % over
+    its 10 episodes per task."""
     import re
 
-    env = {**os.environ, "OUT": str(tmp_path)}
+    venv = REPO_ROOT / ".venv07"
+    assert (venv / "bin" / "lerobot-train").is_file(), f"{venv} is missing: run `make setup`"
+    env = {**os.environ, "OUT": str(tmp_path), "VENV": str(venv)}
     result = subprocess.run(
         ["bash", str(RECIPES / "detach_metaworld.sh")], capture_output=True, text=True, env=env
     )
@@ -261,20 +267,19 @@ def test_gen_hyprl_recipe_runs_the_protocol_and_resumes(recipe, domain, tmp_path
         "SEEDS": "0",
         "PATH": f"{REPO_ROOT / '.venv' / 'bin'}:" + os.environ["PATH"],
     }
-    methods = ["paper", "before"]
+    # One method: the other rows differ from `paper` in policy flags of the same commands (task pairing, h
+    # alone, the authors' MSE term), each tested in tests/policies/gen_hyprl/test_gen_hyprl.py.
+    env["METHODS"] = "paper"
     if domain == "cheetah_vel":
-        # One training split (a nested ablation split runs the same commands on fewer velocities again) and
-        # one method: `before` differs from `paper` in two flags of the same commands, run by the Meta-World
-        # recipe.
-        env["SPLITS"], env["METHODS"] = "1,3,8", "paper"
-        methods = ["paper"]
+        # One training split: a nested ablation split runs the same commands on fewer velocities again.
+        env["SPLITS"] = "1,3,8"
     first = subprocess.run(["bash", str(RECIPES / recipe)], capture_output=True, text=True, env=env)
     assert first.returncode == 0, f"{recipe} failed:\n{first.stdout[-4000:]}\n{first.stderr[-6000:]}"
     settings = json.loads((tmp_path / "results" / "settings.json").read_text())
     assert settings["domain"] == domain
     infos = sorted((tmp_path / "results" / "runs").rglob("eval_info.json"))
     assert infos and all(json.loads(path.read_text())["overall"]["n_episodes"] > 0 for path in infos)
-    assert all(f"`{method}`" in first.stdout for method in methods)
+    assert "`paper`" in first.stdout
     again = subprocess.run(["bash", str(RECIPES / recipe)], capture_output=True, text=True, env=env)
     assert again.returncode == 0, again.stderr[-4000:]
     assert "Start offline training" not in again.stderr + again.stdout and "`paper`" in again.stdout

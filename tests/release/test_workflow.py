@@ -302,3 +302,50 @@ def test_model_card_of_a_trained_checkpoint(detach_checkpoint, data):
     from lerobot_hyper_envs.metaworld.splits import TASK_DESCRIPTIONS
 
     assert all(f'"{TASK_DESCRIPTIONS[task]}"' in card for task in TASKS)
+
+
+def test_state_only_detach_evaluates_with_videos(tmp_path):
+    """Meta-World with no camera: state-only demos, detach trained on them, `lerobot-eval` in mw_multitask.
+    LeRobot 0.7 draws its videos from the observations' camera, which a state-only env does not observe: the
+    env shows a blank video frame, and the policy never sees it."""
+    data = tmp_path / "state"
+    run(
+        "lerobot-hyper-record",
+        f"--env.task={','.join(TASKS)}",
+        "--episodes_per_task=1",
+        "--obs_type=agent_pos",
+        "--full_state=true",
+        f"--dataset.root={data}",
+        "--dataset.repo_id=local/state",
+        "--seed=0",
+    )
+    detach = [arg for arg in DETACH if "chunk_size" not in arg and "n_action_steps" not in arg]
+    checkpoint = train(
+        tmp_path / "train",
+        data,
+        *detach,
+        "--policy.chunk_size=1",
+        "--policy.n_action_steps=1",
+        steps=2,
+        repo_id="local/state",
+    )
+    inputs = json.loads((checkpoint / "config.json").read_text())["input_features"]
+    assert set(inputs) == {"observation.state", "observation.environment_state"}
+    run(
+        "lerobot-eval",
+        f"--policy.path={checkpoint}",
+        "--env.type=mw_multitask",
+        f"--env.task={','.join(TASKS)}",
+        "--env.obs_type=agent_pos",
+        "--env.full_state=true",
+        f"--env.episode_length={EPISODE_STEPS}",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=2",
+        "--policy.device=cpu",
+        f"--output_dir={tmp_path / 'eval'}",
+    )
+    info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
+    assert [row["task_group"] for row in info["per_task"]] == list(TASKS)
+    assert [len(row["metrics"]["successes"]) for row in info["per_task"]] == [2, 2]
+    videos = info["overall"]["video_paths"]
+    assert len(videos) == 2 * len(TASKS) and all(Path(video).stat().st_size > 0 for video in videos)

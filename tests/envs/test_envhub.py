@@ -1,0 +1,60 @@
+"""LeRobot 0.7's view of this package's envs (`lerobot_hyper_envs.envhub`): an env that observes no camera
+shows LeRobot's video recorder a frame as its camera, and the env preprocessor drops that frame before the
+policy; an env with a camera is left as it is."""
+
+import numpy as np
+import pytest
+import torch
+from lerobot.utils.constants import OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
+
+from lerobot_hyper_envs.envhub import VIDEO_FRAME, DeferredEnv
+from lerobot_hyper_envs.metaworld.configuration import MetaworldMultitaskEnvConfig
+
+
+def first_env(config: MetaworldMultitaskEnvConfig) -> DeferredEnv:
+    (makes,) = config.vector_env_factories(1)["reach-v3"].values()
+    return DeferredEnv(makes[0])
+
+
+def policy_observation(config: MetaworldMultitaskEnvConfig, with_image: bool) -> dict:
+    preprocessor, _ = config.get_env_processors()
+    observation = {OBS_STATE: torch.ones(1, 4), OBS_ENV_STATE: torch.ones(1, 39), "task": ["reach"]}
+    if with_image:
+        observation[OBS_IMAGE] = torch.ones(1, 3, 16, 16)
+    return preprocessor(observation)
+
+
+@pytest.mark.parametrize("render_videos", [False, True])
+def test_a_state_only_env_shows_a_video_frame_that_the_policy_never_sees(render_videos):
+    config = MetaworldMultitaskEnvConfig(
+        task="reach-v3",
+        obs_type="agent_pos",
+        full_state=True,
+        render_videos=render_videos,
+        observation_size=32,
+    )
+    env = first_env(config)
+    try:
+        observation, _ = env.reset(seed=0)
+        stepped, *_ = env.step(np.zeros(4, dtype=np.float32))
+    finally:
+        env.close()
+    for frames in (observation, stepped):
+        frame = frames[VIDEO_FRAME]
+        assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[-1] == 3
+        assert (frame.max() > 0) == render_videos  # blank unless the env is asked to draw
+        assert set(frames) == {VIDEO_FRAME, "agent_pos", "environment_state"}
+    assert VIDEO_FRAME not in env.observation_space.spaces  # not an observation of the policy
+    seen = policy_observation(config, with_image=True)
+    assert OBS_IMAGE not in seen and torch.equal(seen[OBS_STATE], torch.ones(1, 4))
+
+
+def test_an_env_with_a_camera_keeps_its_own_frames():
+    config = MetaworldMultitaskEnvConfig(task="reach-v3", obs_type="pixels_agent_pos", observation_size=32)
+    env = first_env(config)
+    try:
+        observation, _ = env.reset(seed=0)
+    finally:
+        env.close()
+    assert observation["pixels"].shape == (32, 32, 3) and observation["pixels"].max() > 0
+    assert torch.equal(policy_observation(config, with_image=True)[OBS_IMAGE], torch.ones(1, 3, 16, 16))
