@@ -1,5 +1,7 @@
 """The user's path through the real CLIs: lerobot-hyper-record -> lerobot-train -> lerobot-hyper-adapt ->
-lerobot-eval in LeRobot's Meta-World simulator, plus resuming an interrupted training run."""
+lerobot-eval in the Meta-World simulator (`--env.type=mw_multitask`; LeRobot's own `--env.type=metaworld`,
+whose 500-step episodes of 480x480 frames take minutes, runs in tests/lora_bases.py and tests/release), plus
+resuming an interrupted training run."""
 
 import json
 import os
@@ -80,8 +82,10 @@ def test_record_train_adapt_eval(trained):
     run(
         BIN / "lerobot-eval",
         f"--policy.path={adapted}",
-        "--env.type=metaworld",
+        "--env.type=mw_multitask",
         "--env.task=reach-v3",
+        "--env.observation_size=32",
+        "--env.episode_length=20",
         "--eval.n_episodes=1",
         "--eval.batch_size=1",
         "--policy.device=cpu",
@@ -89,8 +93,9 @@ def test_record_train_adapt_eval(trained):
     )
     info = json.loads((trained / "eval" / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 1
-    assert 0.0 <= info["overall"]["pc_success"] <= 100.0
     assert [row["task_group"] for row in info["per_task"]] == ["reach-v3"]
+    # reach-v3's reward is positive at any distance to its goal: the 20 steps ran in the simulator.
+    assert info["per_task"][0]["metrics"]["sum_rewards"][0] > 0
 
 
 @pytest.mark.slow

@@ -17,6 +17,7 @@ import subprocess
 from pathlib import Path
 
 import draccus
+import draccus.wrappers.docstring
 import pytest
 import torch
 from conftest import REPO_ROOT
@@ -47,6 +48,14 @@ BASE_FEATURES = {
     },
 }
 BASE_PATH = "--policy.base_policy_path="
+_NO_HELP = draccus.wrappers.docstring.AttributeDocString()
+
+
+@pytest.fixture(autouse=True)
+def no_help_texts(monkeypatch):
+    """draccus reads every config field's help text from its class's source as it builds the parser (about
+    10 s per parse with LeRobot 0.4.4's draccus 0.10); the schedule does not depend on help texts."""
+    monkeypatch.setattr(draccus.wrappers.docstring, "get_attribute_docstring", lambda *_: _NO_HELP)
 
 
 def train_commands(recipe: str, environment: dict, tmp_path: Path) -> list[list[str]]:
