@@ -7,16 +7,18 @@ import pytest
 import torch
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
 
+from lerobot_hyper_envs.cheetah_vel.configuration_cheetah_vel import CheetahVelEnvConfig
 from lerobot_hyper_envs.envhub import VIDEO_FRAME, DeferredEnv
 from lerobot_hyper_envs.metaworld.configuration import MetaworldMultitaskEnvConfig
 
 
-def first_env(config: MetaworldMultitaskEnvConfig) -> DeferredEnv:
-    (makes,) = config.vector_env_factories(1)["reach-v3"].values()
+def first_env(config) -> DeferredEnv:
+    """The env of the config's first task, as LeRobot 0.7 builds it."""
+    makes = next(iter(next(iter(config.vector_env_factories(1).values())).values()))
     return DeferredEnv(makes[0])
 
 
-def policy_observation(config: MetaworldMultitaskEnvConfig, with_image: bool) -> dict:
+def policy_observation(config, with_image: bool) -> dict:
     preprocessor, _ = config.get_env_processors()
     observation = {OBS_STATE: torch.ones(1, 4), OBS_ENV_STATE: torch.ones(1, 39), "task": ["reach"]}
     if with_image:
@@ -47,6 +49,19 @@ def test_a_state_only_env_shows_a_video_frame_that_the_policy_never_sees(render_
     assert VIDEO_FRAME not in env.observation_space.spaces  # not an observation of the policy
     seen = policy_observation(config, with_image=True)
     assert OBS_IMAGE not in seen and torch.equal(seen[OBS_STATE], torch.ones(1, 4))
+
+
+def test_cheetah_vel_shows_its_drawn_frame_that_the_policy_never_sees():
+    config = CheetahVelEnvConfig(task="1", render_size=32)
+    env = first_env(config)
+    try:
+        observation, _ = env.reset(seed=0)
+        stepped, *_ = env.step(np.zeros(6, dtype=np.float32))
+    finally:
+        env.close()
+    for frames in (observation, stepped):
+        assert frames[VIDEO_FRAME].shape == (32, 32, 3) and frames[VIDEO_FRAME].max() > 0
+    assert OBS_IMAGE not in policy_observation(config, with_image=True)
 
 
 def test_an_env_with_a_camera_keeps_its_own_frames():
