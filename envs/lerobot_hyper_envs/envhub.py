@@ -26,10 +26,12 @@ task.
 LeRobot 0.7's `lerobot-eval` always records videos of 10 episodes, and takes their frames from the first
 camera observation, never from `render()`: an env that observes no camera (state-only Meta-World,
 Cheetah-Vel) would stop the evaluation ("This environment exposes no RGB observation"). So a `DeferredEnv` of
-such an env adds the frame its `render()` draws (for this package's state-only envs a blank one, unless asked
-to draw) to every observation as its camera (`pixels`: LeRobot keeps only that key's images as images), and
-the env preprocessor of a config without a camera feature (`get_env_processors`) drops it before the policy
-sees the observation.
+such an env adds the frame its `render()` draws to every observation as its camera (`pixels`: LeRobot keeps
+only that key's images as images), and the env preprocessor of a config without a camera feature
+(`get_env_processors`) drops it before the policy sees the observation. State-only Meta-World's frame is blank
+unless `--env.render_videos=true`; Cheetah-Vel draws its frame at `--env.render_size` on every step (a
+MuJoCo render costs far more than its physics step), where LeRobot 0.4.4 draws only the frames of the
+episodes it records.
 """
 
 import dataclasses
