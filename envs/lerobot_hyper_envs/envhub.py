@@ -44,6 +44,7 @@ import gymnasium as gym
 import numpy as np
 from lerobot.configs.types import FeatureType
 from lerobot.envs.configs import EnvConfig
+from lerobot.processor import ObservationProcessorStep, PolicyProcessorPipeline
 from lerobot.utils.constants import OBS_IMAGE
 
 # The file EnvHub loads by path, and the options of `make_env` that name the config type.
@@ -52,6 +53,7 @@ ENV_TYPE_OPTION = "env_type"
 # The observation key of the video frame of an env that observes no camera, and the key LeRobot maps it to.
 VIDEO_FRAME = "pixels"
 VIDEO_FRAME_OBS_KEY = OBS_IMAGE
+BLANK_VIDEO_FRAME_SHAPE = (16, 16, 3)
 # Options every EnvConfig has, which the envs do not take.
 _BASE_FIELDS = frozenset(f.name for f in dataclasses.fields(EnvConfig))
 
@@ -97,26 +99,20 @@ class EnvHubConfigMixin:
     def get_env_processors(self):
         """LeRobot 0.7's env pre- and postprocessor: an env without a camera feature has its video frame
         dropped."""
-        from lerobot.processor import PolicyProcessorPipeline
-
         observes_a_camera = any(feature.type is FeatureType.VISUAL for feature in self.features.values())
-        steps = [] if observes_a_camera else [drop_video_frame_step()]
+        steps = [] if observes_a_camera else [DropVideoFrameStep()]
         return PolicyProcessorPipeline(steps=steps), PolicyProcessorPipeline(steps=[])
 
 
-def drop_video_frame_step():
-    """A processor step that removes `VIDEO_FRAME_OBS_KEY` from the observation (LeRobot 0.7's processors)."""
-    from lerobot.processor import ObservationProcessorStep
+class DropVideoFrameStep(ObservationProcessorStep):
+    """Removes the video frame of an env without a camera (`VIDEO_FRAME_OBS_KEY`) from the observation."""
 
-    class DropVideoFrameStep(ObservationProcessorStep):
-        def observation(self, observation: dict) -> dict:
-            observation.pop(VIDEO_FRAME_OBS_KEY, None)
-            return observation
+    def observation(self, observation: dict) -> dict:
+        observation.pop(VIDEO_FRAME_OBS_KEY, None)
+        return observation
 
-        def transform_features(self, features):
-            return features
-
-    return DropVideoFrameStep()
+    def transform_features(self, features):
+        return features
 
 
 def config_from_options(options: dict[str, Any]) -> EnvConfig:
@@ -206,7 +202,10 @@ class DeferredEnv(gym.Env):
 
     def _with_video_frame(self, observation: dict) -> dict:
         if self._adds_video_frame:
-            observation = {**observation, VIDEO_FRAME: self._env.render()}
+            # An env built without rgb_array rendering (`--env.render_mode=null`) cannot draw: blank videos.
+            drawn = self.render_mode == "rgb_array"
+            frame = self._env.render() if drawn else np.zeros(BLANK_VIDEO_FRAME_SHAPE, dtype=np.uint8)
+            observation = {**observation, VIDEO_FRAME: frame}
         return observation
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

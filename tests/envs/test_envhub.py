@@ -51,8 +51,9 @@ def test_a_state_only_env_shows_a_video_frame_that_the_policy_never_sees(render_
     assert OBS_IMAGE not in seen and torch.equal(seen[OBS_STATE], torch.ones(1, 4))
 
 
-def test_cheetah_vel_shows_its_drawn_frame_that_the_policy_never_sees():
-    config = CheetahVelEnvConfig(task="1", render_size=32)
+@pytest.mark.parametrize("render_mode", ["rgb_array", None])
+def test_cheetah_vel_shows_its_drawn_frame_that_the_policy_never_sees(render_mode):
+    config = CheetahVelEnvConfig(task="1", render_size=32, render_mode=render_mode)
     env = first_env(config)
     try:
         observation, _ = env.reset(seed=0)
@@ -60,7 +61,10 @@ def test_cheetah_vel_shows_its_drawn_frame_that_the_policy_never_sees():
     finally:
         env.close()
     for frames in (observation, stepped):
-        assert frames[VIDEO_FRAME].shape == (32, 32, 3) and frames[VIDEO_FRAME].max() > 0
+        frame = frames[VIDEO_FRAME]
+        assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[-1] == 3
+        # Drawn at the configured size; an env that cannot render shows a blank frame.
+        assert (frame.shape[0] == 32 and frame.max() > 0) == (render_mode == "rgb_array")
     assert OBS_IMAGE not in policy_observation(config, with_image=True)
 
 

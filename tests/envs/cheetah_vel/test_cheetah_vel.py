@@ -112,17 +112,20 @@ def test_env_config_builds_lerobot_envs():
     assert {group: sorted(tasks) for group, tasks in envs.items()} == {"test": list(TEST_TASKS), "1": [1]}
     for index, vector_env in [*envs["test"].items(), *envs["1"].items()]:
         observation, _ = vector_env.reset(seed=0)
-        assert next(iter(observation.values())).shape == (2, 17)
+        # The state; on LeRobot 0.7 also the video frame (`lerobot_hyper_envs.envhub`), an image.
+        assert [value.shape for value in observation.values() if value.dtype != np.uint8] == [(2, 17)]
         assert vector_env.call("task_description") == (instruction_for_velocity(VELOCITIES[index]),) * 2
         assert vector_env.call("_max_episode_steps") == (EPISODE_LENGTH,) * 2
         vector_env.close()
-    # Observations already have LeRobot's keys: LeRobot adds no env processing step.
+    # Observations already have LeRobot's keys: LeRobot adds no env processing step, beyond dropping LeRobot
+    # 0.7's video frame.
+    from lerobot_hyper_envs.envhub import DropVideoFrameStep
     from lerobot_policy_hyper.detach.configuration_detach import DetachConfig
 
     pre, post = factory.make_env_pre_post_processors(
         env_cfg=cfg, policy_cfg=DetachConfig(text_encoder="minilm")
     )
-    assert len(pre.steps) == len(post.steps) == 0
+    assert all(isinstance(step, DropVideoFrameStep) for step in pre.steps) and len(post.steps) == 0
 
 
 def test_video_frames_have_the_configured_size_and_effects():
