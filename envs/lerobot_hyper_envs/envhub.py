@@ -99,8 +99,8 @@ class EnvHubConfigMixin:
     def get_env_processors(self):
         """LeRobot 0.7's env pre- and postprocessor: an env without a camera feature has its video frame
         dropped."""
-        observes_a_camera = any(feature.type is FeatureType.VISUAL for feature in self.features.values())
-        steps = [] if observes_a_camera else [DropVideoFrameStep()]
+        has_camera_feature = any(feature.type is FeatureType.VISUAL for feature in self.features.values())
+        steps = [] if has_camera_feature else [DropVideoFrameStep()]
         return PolicyProcessorPipeline(steps=steps), PolicyProcessorPipeline(steps=[])
 
 
