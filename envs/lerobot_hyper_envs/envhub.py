@@ -194,6 +194,8 @@ class DeferredEnv(gym.Env):
         self.task_description = prototype.task_description
         self._max_episode_steps = prototype.max_episode_steps
         self._adds_video_frame = not observes_a_camera(self.observation_space)
+        # An env built without rgb_array rendering (`--env.render_mode=null`) cannot draw: blank videos.
+        self._draws_video_frame = self.render_mode == "rgb_array"
 
     def _built(self) -> gym.Env:
         if self._env is None:
@@ -202,8 +204,7 @@ class DeferredEnv(gym.Env):
 
     def _with_video_frame(self, observation: dict) -> dict:
         if self._adds_video_frame:
-            # An env built without rgb_array rendering (`--env.render_mode=null`) cannot draw: blank videos.
-            drawn = self.render_mode == "rgb_array"
+            drawn = self._draws_video_frame
             frame = self._env.render() if drawn else np.zeros(BLANK_VIDEO_FRAME_SHAPE, dtype=np.uint8)
             observation = {**observation, VIDEO_FRAME: frame}
         return observation

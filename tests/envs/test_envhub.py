@@ -18,6 +18,17 @@ def first_env(config) -> DeferredEnv:
     return DeferredEnv(makes[0])
 
 
+def first_observations(config, action_dim: int) -> tuple[dict, dict, object]:
+    """The first env's observations after a reset and after one zero action, and its observation space."""
+    env = first_env(config)
+    try:
+        observation, _ = env.reset(seed=0)
+        stepped, *_ = env.step(np.zeros(action_dim, dtype=np.float32))
+    finally:
+        env.close()
+    return observation, stepped, env.observation_space
+
+
 def policy_observation(config, with_image: bool) -> dict:
     preprocessor, _ = config.get_env_processors()
     observation = {OBS_STATE: torch.ones(1, 4), OBS_ENV_STATE: torch.ones(1, 39), "task": ["reach"]}
@@ -35,18 +46,13 @@ def test_a_state_only_env_shows_a_video_frame_that_the_policy_never_sees(render_
         render_videos=render_videos,
         observation_size=32,
     )
-    env = first_env(config)
-    try:
-        observation, _ = env.reset(seed=0)
-        stepped, *_ = env.step(np.zeros(4, dtype=np.float32))
-    finally:
-        env.close()
+    observation, stepped, space = first_observations(config, action_dim=4)
     for frames in (observation, stepped):
         frame = frames[VIDEO_FRAME]
         assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[-1] == 3
         assert (frame.max() > 0) == render_videos  # blank unless the env is asked to draw
         assert set(frames) == {VIDEO_FRAME, "agent_pos", "environment_state"}
-    assert VIDEO_FRAME not in env.observation_space.spaces  # not an observation of the policy
+    assert VIDEO_FRAME not in space.spaces  # not an observation of the policy
     seen = policy_observation(config, with_image=True)
     assert OBS_IMAGE not in seen and torch.equal(seen[OBS_STATE], torch.ones(1, 4))
 
@@ -54,12 +60,7 @@ def test_a_state_only_env_shows_a_video_frame_that_the_policy_never_sees(render_
 @pytest.mark.parametrize("render_mode", ["rgb_array", None])
 def test_cheetah_vel_shows_its_drawn_frame_that_the_policy_never_sees(render_mode):
     config = CheetahVelEnvConfig(task="1", render_size=32, render_mode=render_mode)
-    env = first_env(config)
-    try:
-        observation, _ = env.reset(seed=0)
-        stepped, *_ = env.step(np.zeros(6, dtype=np.float32))
-    finally:
-        env.close()
+    observation, stepped, _ = first_observations(config, action_dim=6)
     for frames in (observation, stepped):
         frame = frames[VIDEO_FRAME]
         assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[-1] == 3
@@ -70,10 +71,6 @@ def test_cheetah_vel_shows_its_drawn_frame_that_the_policy_never_sees(render_mod
 
 def test_an_env_with_a_camera_keeps_its_own_frames():
     config = MetaworldMultitaskEnvConfig(task="reach-v3", obs_type="pixels_agent_pos", observation_size=32)
-    env = first_env(config)
-    try:
-        observation, _ = env.reset(seed=0)
-    finally:
-        env.close()
+    observation, _, _ = first_observations(config, action_dim=4)
     assert observation["pixels"].shape == (32, 32, 3) and observation["pixels"].max() > 0
     assert torch.equal(policy_observation(config, with_image=True)[OBS_IMAGE], torch.ones(1, 3, 16, 16))

@@ -110,15 +110,22 @@ def train(output_dir: Path, data: Path, *policy_args, steps: int = 4, repo_id: s
     return output_dir / "checkpoints" / "last" / "pretrained_model"
 
 
-def evaluate(checkpoint: Path, output_dir: Path, episodes: int = 1, use_async_envs: bool = False) -> dict:
+def evaluate(
+    checkpoint: Path,
+    output_dir: Path,
+    episodes: int = 1,
+    use_async_envs: bool = False,
+    observation: tuple[str, ...] = ("--env.observation_size=32",),
+) -> dict:
     """`lerobot-eval` of both recorded tasks in one `--env.type=mw_multitask` run, `episodes` episodes each
-    (one sub-env per episode, in worker processes with `use_async_envs`)."""
+    (one sub-env per episode, in worker processes with `use_async_envs`); `observation`: the env's observation
+    arguments."""
     run(
         "lerobot-eval",
         f"--policy.path={checkpoint}",
         "--env.type=mw_multitask",
         f"--env.task={','.join(TASKS)}",
-        "--env.observation_size=32",
+        *observation,
         f"--env.episode_length={EPISODE_STEPS}",
         f"--eval.n_episodes={episodes}",
         f"--eval.batch_size={episodes}",
@@ -331,21 +338,11 @@ def test_state_only_detach_evaluates_with_videos(tmp_path):
     )
     inputs = json.loads((checkpoint / "config.json").read_text())["input_features"]
     assert set(inputs) == {"observation.state", "observation.environment_state"}
-    run(
-        "lerobot-eval",
-        f"--policy.path={checkpoint}",
-        "--env.type=mw_multitask",
-        f"--env.task={','.join(TASKS)}",
-        "--env.obs_type=agent_pos",
-        "--env.full_state=true",
-        f"--env.episode_length={EPISODE_STEPS}",
-        "--eval.n_episodes=2",
-        "--eval.batch_size=2",
-        "--policy.device=cpu",
-        f"--output_dir={tmp_path / 'eval'}",
+    info = evaluate(
+        checkpoint,
+        tmp_path / "eval",
+        episodes=2,
+        observation=("--env.obs_type=agent_pos", "--env.full_state=true"),
     )
-    info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
-    assert [row["task_group"] for row in info["per_task"]] == list(TASKS)
-    assert [len(row["metrics"]["successes"]) for row in info["per_task"]] == [2, 2]
     videos = info["overall"]["video_paths"]
     assert len(videos) == 2 * len(TASKS) and all(Path(video).stat().st_size > 0 for video in videos)
