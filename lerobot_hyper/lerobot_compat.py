@@ -6,6 +6,8 @@ Each function imports only what it returns, so nothing here imports a simulator 
 
 import importlib
 import importlib.metadata
+import importlib.util
+from pathlib import Path
 from types import ModuleType
 
 import numpy as np
@@ -22,6 +24,14 @@ def lerobot_metaworld_module() -> ModuleType:
     Meta-World."""
     name = "lerobot.sim.integrations.metaworld" if LEROBOT_07 else "lerobot.envs.metaworld"
     return importlib.import_module(name)
+
+
+def lerobot_metaworld_tables_path() -> Path:
+    """LeRobot's Meta-World tables (`metaworld_config.json`, beside its Meta-World module, which reads them),
+    found without importing LeRobot: a worker process that only simulates would pay about 10 s for LeRobot's
+    env and processor stack."""
+    package = Path(importlib.util.find_spec("lerobot").origin).parent
+    return package / ("sim/integrations" if LEROBOT_07 else "envs") / "metaworld_config.json"
 
 
 def episode_saving_module() -> ModuleType:

@@ -33,28 +33,20 @@ from lerobot_hyper.extras import requires_extra
 
 from ..envhub import EnvHubConfigMixin
 from ..make_env_routing import route_to_build_vector_envs
+from .constants import (
+    ACTION_DIM,
+    AGENT_POS_DIM,
+    EPISODE_LENGTH,
+    FPS,
+    INSTRUCTION_TYPES,
+    OBS_TYPES,
+    RAW_OBS_DIM,
+    default_render_size,
+)
 
 ENV_TYPE = "mw_multitask"
 EXTRA = "metaworld"  # the extra of lerobot_policy_hyper that installs Meta-World and MuJoCo
 GYM_ID = "lerobot_hyper/MetaworldTask-v0"
-FPS = 80  # LeRobot's Meta-World fps, which the recorder's datasets declare too
-ACTION_DIM = 4
-AGENT_POS_DIM = 4  # hand xyz + gripper opening: LeRobot's `agent_pos`
-RAW_OBS_DIM = 39  # Meta-World's full observation
-EPISODE_LENGTH = 500  # Meta-World's max_path_length, LeRobot's step limit
-OBS_TYPES = ("pixels_agent_pos", "pixels", "agent_pos")
-# The instruction the policy gets: LeRobot's, or one of the task's held-out paraphrases (paraphrases.json).
-INSTRUCTION_TYPES = ("original", "unseen_paraphrase")
-PARAPHRASE_SET = "metaworld"
-
-
-def default_render_size(observation_size: int) -> int:
-    """Twice the policy's resolution, at least 256: on software OpenGL a Meta-World frame costs about the same
-    up to 256 px (drawing the meshes dominates), and from there the resized frame is within 1/255 mean
-    absolute error of LeRobot's 480x480 frame resized alike (tests/envs/metaworld/test_metaworld_env.py,
-    tests/envs/metaworld/test_record_metaworld.py).
-    """
-    return max(2 * observation_size, 256)
 
 
 def register_gym_env() -> None:

@@ -49,7 +49,7 @@ from metaworld.types import Task
 from lerobot_hyper.images import resize_uint8_hwc
 from lerobot_hyper.paraphrases import load_paraphrase_set
 
-from .configuration import (
+from .constants import (
     ACTION_DIM,
     AGENT_POS_DIM,
     EPISODE_LENGTH,

@@ -32,16 +32,9 @@ Example:
 """
 
 import logging
-import multiprocessing
-import os
-import signal
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
 from contextlib import closing
 from dataclasses import dataclass, field
 
-import numpy as np
-import torch
 from datasets.utils.logging import disable_progress_bar
 from lerobot.configs import parser
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
@@ -60,7 +53,7 @@ from lerobot_hyper_envs.dataset_writer import (
     SourceEpisode,
     flag_settings,
 )
-from lerobot_hyper_envs.metaworld.configuration import (
+from lerobot_hyper_envs.metaworld.constants import (
     ACTION_DIM,
     AGENT_POS_DIM,
     EPISODE_LENGTH,
@@ -69,7 +62,11 @@ from lerobot_hyper_envs.metaworld.configuration import (
     RAW_OBS_DIM,
     default_render_size,
 )
-from lerobot_hyper_envs.metaworld.env import NEW_ROLLOUT_OPTION, MetaworldTaskEnv
+from lerobot_hyper_envs.metaworld.expert_episodes import (
+    ExpertEpisodeSettings,
+    expert_episodes,
+    single_threaded_torch,
+)
 from lerobot_hyper_envs.metaworld.splits import MT50, resolve_tasks
 
 ROBOT_TYPE = "sawyer"
@@ -148,10 +145,11 @@ class MetaworldRecordConfig:
     def with_camera(self) -> bool:
         return self.obs_type.startswith("pixels")
 
-    def env_kwargs(self, task: str) -> dict:
-        """`MetaworldTaskEnv` arguments: the env always observes the 39-d state, which the expert acts on."""
-        return {
-            "task": task,
+    @property
+    def episode_settings(self) -> ExpertEpisodeSettings:
+        """The episodes' settings as the workers get them; the env always observes the 39-d state, which the
+        expert acts on."""
+        env_kwargs = {
             "obs_type": self.obs_type,
             "full_state": True,
             "observation_size": self.image_size,
@@ -161,6 +159,9 @@ class MetaworldRecordConfig:
             "episode_length": EPISODE_LENGTH,
             "success_ends_episode": self.post_success_steps == 0,
         }
+        return ExpertEpisodeSettings(
+            env_kwargs, self.full_state, self.max_episode_steps, self.post_success_steps
+        )
 
 
 def episode_seed(seed: int, task: str, episode_index: int) -> int:
@@ -182,88 +183,6 @@ def dataset_features(cfg: MetaworldRecordConfig) -> dict[str, dict]:
     if cfg.full_state:
         features[OBS_ENV_STATE] = {"dtype": "float32", "shape": (RAW_OBS_DIM,), "names": None}
     return features
-
-
-def make_frame(observation: dict, action: np.ndarray, task: str, cfg: MetaworldRecordConfig) -> dict:
-    frame = {OBS_STATE: observation["agent_pos"].astype(np.float32), ACTION: action, "task": task}
-    if cfg.with_camera:
-        frame[OBS_IMAGE] = observation["pixels"]
-    if cfg.full_state:
-        frame[OBS_ENV_STATE] = observation["environment_state"].astype(np.float32)
-    return frame
-
-
-def run_expert_episode(
-    env: MetaworldTaskEnv, seed: int, cfg: MetaworldRecordConfig
-) -> tuple[bool, list[dict]]:
-    """Run the expert for one episode from `reset(seed)`. Returns (success, frames)."""
-    observation, _ = env.reset(seed=seed, options={NEW_ROLLOUT_OPTION: True})
-    frames = []
-    max_steps = cfg.max_episode_steps or env._max_episode_steps
-    success, steps_after_success = False, 0
-    for _ in range(max_steps):
-        action = np.clip(env.expert_policy.get_action(env.raw_observation), -1.0, 1.0).astype(np.float32)
-        frames.append(make_frame(observation, action, env.task_description, cfg))
-        steps_after_success += success
-        observation, _, terminated, truncated, info = env.step(action)
-        success |= info["is_success"]
-        # The env terminates on success (unless post-success steps are recorded) and truncates at its step
-        # limit.
-        if terminated or truncated or (success and steps_after_success >= cfg.post_success_steps):
-            return success, frames
-    return success, frames
-
-
-# One env per task in each process, built on its first episode.
-_ENVS: dict[str, MetaworldTaskEnv] = {}
-
-
-def _env_for(task: str, cfg: MetaworldRecordConfig) -> MetaworldTaskEnv:
-    if task not in _ENVS:
-        for other in _ENVS.values():
-            other.close()
-        _ENVS.clear()
-        _ENVS[task] = MetaworldTaskEnv(**cfg.env_kwargs(task))
-    return _ENVS[task]
-
-
-def _record_one(job: tuple[str, int, MetaworldRecordConfig]) -> tuple[bool, list[dict]]:
-    task, seed, cfg = job
-    return run_expert_episode(_env_for(task, cfg), seed, cfg)
-
-
-def _worker_init() -> None:
-    # Resizing one frame is tiny work: torch's intra-op threads only fight MuJoCo's renderer for the cores.
-    torch.set_num_threads(1)
-
-
-def _parallel_worker_init() -> None:
-    # Each worker renders on one core: Mesa's software rasteriser would otherwise start a thread per core in
-    # every worker (read when the worker's GL context is created, at its first frame).
-    os.environ["LP_NUM_THREADS"] = "1"
-    # Ctrl-C reaches the whole process group: the main process alone decides to stop (after the current
-    # episode).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _worker_init()
-
-
-def expert_episodes(jobs: list[tuple[str, int, MetaworldRecordConfig]], num_workers: int) -> Iterator:
-    """(success, frames) of each job, in job order; with workers, several episodes run at once."""
-    if num_workers == 0:
-        try:
-            yield from map(_record_one, jobs)
-        finally:
-            for env in _ENVS.values():
-                env.close()
-            _ENVS.clear()
-        return
-    # forkserver: workers must not inherit this process's torch threads or GL contexts.
-    context = multiprocessing.get_context("forkserver")
-    pool = ProcessPoolExecutor(num_workers, mp_context=context, initializer=_parallel_worker_init)
-    try:
-        yield from pool.map(_record_one, jobs)
-    finally:  # a stopped recording waits for the running episodes only
-        pool.shutdown(wait=True, cancel_futures=True)
 
 
 @parser.wrap()
@@ -293,7 +212,8 @@ def record(cfg: MetaworldRecordConfig) -> list[GroupSummary]:
             f"Recording {len(pending)} of {len(episodes)} expert episode(s) ({cfg.episodes_per_task} per "
             f"task, {len(tasks)} task(s))"
         )
-        jobs = [(e.group, episode_seed(cfg.seed, e.group, e.index), cfg) for e in pending]
+        settings = cfg.episode_settings
+        jobs = [(e.group, episode_seed(cfg.seed, e.group, e.index), settings) for e in pending]
         progress = tqdm(total=len(pending), desc="expert episodes", unit="episode")
         with progress, closing(expert_episodes(jobs, cfg.num_workers)) as results:
             for episode, (success, frames) in zip(writer.until_stopped(pending), results, strict=False):
@@ -309,7 +229,7 @@ def record(cfg: MetaworldRecordConfig) -> list[GroupSummary]:
 def main():
     init_logging()
     disable_progress_bar()  # one bar per saved episode otherwise; the recorder shows its own
-    _worker_init()
+    single_threaded_torch()
     accept_deprecated_flags(DEPRECATED_DATASET_FLAGS, "lerobot-hyper-record")
     exit_on_interrupt(record)
 

@@ -7,18 +7,25 @@ static env dicts, so they follow whatever that release defines; building the ben
 `very_hard`) are the ones `--env.type=metaworld` accepts.
 """
 
+import json
+
 import metaworld.env_dict as mw_env_dict
+import metaworld.policies
 
 from lerobot_hyper.errors import ConfigError
-from lerobot_hyper.lerobot_compat import lerobot_metaworld_module
+from lerobot_hyper.lerobot_compat import lerobot_metaworld_tables_path
 
 # LeRobot's Meta-World tables (task -> instruction, task -> scripted expert, difficulty groups): the
 # instructions a dataset recorded here, `--env.type=mw_multitask` and LeRobot's own `--env.type=metaworld` all
-# share.
-_lerobot_metaworld = lerobot_metaworld_module()
-TASK_DESCRIPTIONS: dict[str, str] = _lerobot_metaworld.TASK_DESCRIPTIONS
-TASK_POLICY_MAPPING: dict = _lerobot_metaworld.TASK_POLICY_MAPPING
-DIFFICULTY_TO_TASKS: dict[str, list[str]] = _lerobot_metaworld.DIFFICULTY_TO_TASKS
+# share. Read from LeRobot's file as its Meta-World module reads them, not by importing that module, which
+# imports LeRobot's processors: the env's worker processes import this module.
+_lerobot_tables = json.loads(lerobot_metaworld_tables_path().read_text())
+TASK_DESCRIPTIONS: dict[str, str] = _lerobot_tables["TASK_DESCRIPTIONS"]
+TASK_POLICY_MAPPING: dict[str, type] = {
+    task: getattr(metaworld.policies, policy)
+    for task, policy in _lerobot_tables["TASK_POLICY_MAPPING"].items()
+}
+DIFFICULTY_TO_TASKS: dict[str, list[str]] = _lerobot_tables["DIFFICULTY_TO_TASKS"]
 
 MT10: list[str] = list(mw_env_dict.MT10_V3)
 MT50: list[str] = list(mw_env_dict.MT50_V3)

@@ -16,7 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from lerobot.envs.metaworld import DIFFICULTY_TO_TASKS, TASK_DESCRIPTIONS, MetaworldEnv
+from lerobot.envs.metaworld import DIFFICULTY_TO_TASKS, TASK_DESCRIPTIONS, TASK_POLICY_MAPPING, MetaworldEnv
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
 
 from lerobot_hyper.errors import ConfigError
@@ -24,6 +24,7 @@ from lerobot_hyper.images import resize_uint8_hwc
 from lerobot_hyper.lerobot_compat import episode_saving_module
 from lerobot_hyper_envs import dataset_writer
 from lerobot_hyper_envs.dataset_writer import OutputDatasetConfig, embed_images_where_needed
+from lerobot_hyper_envs.metaworld import splits
 from lerobot_hyper_envs.metaworld.env import NEW_ROLLOUT_OPTION, MetaworldTaskEnv
 from lerobot_hyper_envs.metaworld.record import (
     FPS,
@@ -214,6 +215,24 @@ def test_worker_processes_record_the_same_dataset(tmp_path):
     assert len(one) == len(two)
     for key in (OBS_IMAGE, OBS_STATE, ACTION, "episode_index"):
         torch.testing.assert_close(column(one, key), column(two, key), rtol=0, atol=0)
+
+
+def test_a_worker_imports_no_lerobot_config_env_or_dataset_module():
+    """What a recording worker imports (the episode module, hence the env and the task tables) stays clear of
+    LeRobot's config, env and dataset stacks, whose imports would add about 10 s to each worker's start."""
+    probe = (
+        "import sys; import lerobot_hyper_envs.metaworld.expert_episodes; "
+        "print(sorted(m for m in sys.modules if m.split('.')[:2] in "
+        "(['lerobot', 'envs'], ['lerobot', 'processor'], ['lerobot', 'datasets'], ['lerobot', 'configs'])))"
+    )
+    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "[]"
+
+
+def test_task_tables_are_lerobots():
+    assert splits.TASK_DESCRIPTIONS == TASK_DESCRIPTIONS
+    assert splits.TASK_POLICY_MAPPING == TASK_POLICY_MAPPING
+    assert splits.DIFFICULTY_TO_TASKS == DIFFICULTY_TO_TASKS
 
 
 @pytest.mark.slow
