@@ -77,6 +77,16 @@ def seed_results(method_dir: Path, split: str | None = None) -> dict[str, list[T
     return {seed_dir.name: read_eval_info(seed_dirs[seed_dir]) for seed_dir in order}
 
 
+def learning_curve_results(seed_dir: Path) -> dict[int, list[TaskOutcome]]:
+    """The evaluations of one run's intermediate checkpoints,
+    `<seed_dir>/learning_curve/step<N>/eval_info.json`, keyed by training step, in step order."""
+    paths = {
+        int(path.parent.name.removeprefix("step")): path
+        for path in seed_dir.glob("learning_curve/step*/eval_info.json")
+    }
+    return {step: read_eval_info(paths[step]) for step in sorted(paths)}
+
+
 def page_table_block(results: str) -> re.Pattern:
     """A docs page's table of the results folder `results` (as the page's marker writes it): the lines between
     `<!-- table: <results> -->` and `<!-- end table -->`, which the printers rewrite with --page."""

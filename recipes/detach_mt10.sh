@@ -49,6 +49,9 @@ TRAINED="$([ -z "$TRAIN_PARAPHRASES" ] || echo _paraphrase_trained)"
 INSTRUCTIONS="${INSTRUCTIONS:-original}"
 SUFFIX="$TRAINED$([ "$INSTRUCTIONS" = original ] || echo "_$INSTRUCTIONS")"
 RESULTS="${RESULTS:-$ROOT/docs/results/detach_mt10_$OBS$SUFFIX}"
+# CURVE_SEEDS="1001": those seeds' runs also evaluate every checkpoint saved before the last (every STEPS/3 steps)
+# into $RESULTS/<method>/seed<k>/learning_curve/step<N>/, the learning curve the printer tabulates.
+CURVE_SEEDS="${CURVE_SEEDS:-}"
 NUM_WORKERS="${NUM_WORKERS:-1}"
 export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
 run() { if [ "${DRY_RUN:-0}" = 1 ]; then printf '%q ' "$@"; echo; else "$@"; fi; }
@@ -107,6 +110,22 @@ if [ ! -f "$DATA/meta/info.json" ]; then
     --dataset.root="$DATA" --dataset.repo_id=local/detach_mt10 --seed=0
 fi
 
+# evaluate <policy path> <result folder> <lerobot-eval output folder> <seed>: lerobot-eval on the tasks, its
+# eval_info.json copied to the result folder; skipped where that result exists.
+evaluate() {
+  if [ -f "$2/eval_info.json" ]; then
+    echo "   evaluated: $2/eval_info.json"
+    return
+  fi
+  echo "== lerobot-eval of $1 on $TASKS, $EVAL_EPISODES episodes per task"
+  run "$BIN/lerobot-eval" --policy.path="$1" --env.type=mw_multitask --env.task="$TASK_LIST" "${ENV_ARGS[@]}" \
+    --eval.n_episodes="$EVAL_EPISODES" --env.instruction_type="$INSTRUCTIONS" \
+    --eval.batch_size="$(( EVAL_EPISODES < 10 ? EVAL_EPISODES : 10 ))" --policy.device=cpu --seed="$4" \
+    --output_dir="$3"
+  run mkdir -p "$2"
+  run cp "$3/eval_info.json" "$2/eval_info.json"
+}
+
 finished_step() {  # a run directory -> the step of its last checkpoint (0 if none)
   local state="$1/checkpoints/last/training_state/training_step.json"
   [ -f "$state" ] && "$BIN/python" -c "import json; print(json.load(open('$state'))['step'])" || echo 0
@@ -131,18 +150,17 @@ for method in $METHODS; do
         --save_freq="$(( (STEPS + 2) / 3 ))" --log_freq=100 --num_workers="$NUM_WORKERS" --seed="$seed" \
         $TRACKING_OFF --output_dir="$run"
     fi
-    result="$RESULTS/$method/seed$seed/eval_info.json"
-    if [ -f "$result" ]; then
-      echo "   evaluated: $result"
-      continue
-    fi
-    echo "== $method seed $seed: lerobot-eval on $TASKS, $EVAL_EPISODES episodes per task"
-    run "$BIN/lerobot-eval" --policy.path="$run/checkpoints/last/pretrained_model" --env.type=mw_multitask \
-      --env.task="$TASK_LIST" "${ENV_ARGS[@]}" --eval.n_episodes="$EVAL_EPISODES" \
-      --env.instruction_type="$INSTRUCTIONS" --eval.batch_size="$(( EVAL_EPISODES < 10 ? EVAL_EPISODES : 10 ))" \
-      --policy.device=cpu --seed="$seed" --output_dir="$OUT/eval$SUFFIX/$method/seed$seed"
-    run mkdir -p "$(dirname "$result")"
-    run cp "$OUT/eval$SUFFIX/$method/seed$seed/eval_info.json" "$result"
+    evaluate "$run/checkpoints/last/pretrained_model" "$RESULTS/$method/seed$seed" "$OUT/eval$SUFFIX/$method/seed$seed" "$seed"
+    case " $CURVE_SEEDS " in
+      *" $seed "*)
+        for checkpoint in "$run"/checkpoints/[0-9]*; do
+          [ -d "$checkpoint" ] || continue  # no checkpoint yet (DRY_RUN)
+          step=$(( 10#$(basename "$checkpoint") ))
+          [ "$step" -lt "$STEPS" ] || continue
+          evaluate "$checkpoint/pretrained_model" "$RESULTS/$method/seed$seed/learning_curve/step$step" \
+            "$OUT/eval$SUFFIX/$method/seed$seed/step$step" "$seed"
+        done;;
+    esac
   done
 done
 run "$BIN/python" "$ROOT/recipes/detach_results.py" "$RESULTS"

@@ -4,17 +4,25 @@
         [--page docs/results/detach_mt10.md]
 
 Reads `<results>/<method>/seed<k>/eval_info.json` (what recipes/detach_mt10.sh and detach_fewshot.sh commit),
-and prints one markdown
-table: per method the seeds, the success rate over all tasks (mean +- std over seeds) and each task's success
-rate (mean over seeds). Methods are printed in the order given (default: the recipe's order, then any others
-found). With --page, the table also replaces the one between the page's `<!-- table: <results> -->` and `<!--
-end table -->` lines (tests/recipes/test_result_printers.py checks that every such block is what this prints).
+and prints one markdown table: per method the seeds, the success rate over all tasks (mean +- std over seeds)
+and each task's success rate (mean over seeds); where runs also evaluated their intermediate checkpoints
+(`<method>/seed<k>/learning_curve/step<N>/eval_info.json`, the recipe's CURVE_SEEDS), a second table gives
+those runs' success over all tasks by training step. Methods are printed in the order given (default: the
+recipe's order, then any others found). With --page, the tables also replace those between the page's
+`<!-- table: <results> -->` and `<!-- end table -->` lines (tests/recipes/test_result_printers.py checks that
+every such block is what this prints).
 """
 
 import argparse
 from pathlib import Path
 
-from lerobot_hyper.eval_results import mean_and_std, overall_success_rate, seed_results, update_page_table
+from lerobot_hyper.eval_results import (
+    learning_curve_results,
+    mean_and_std,
+    overall_success_rate,
+    seed_results,
+    update_page_table,
+)
 
 METHOD_ORDER = (
     "detach_t3",
@@ -78,6 +86,28 @@ def results_table(results: Path, methods: list[str] | None = None) -> str:
         f"\nlerobot-eval success rates, mean +- std over seeds (per task: mean over seeds), "
         f"{'/'.join(map(str, episodes))} episodes per task and seed; from {results}."
     )
+    curves = {
+        (method, seed): learning_curve_results(results / method / seed)
+        for method, seeds in runs.items()
+        for seed in seeds
+    }
+    curves = {run: curve for run, curve in curves.items() if curve}
+    if curves:
+        steps = sorted({step for curve in curves.values() for step in curve})
+        lines += [
+            "\nLearning curve: success over all tasks (%) of the checkpoints saved during training, the last "
+            "column the run's result above.\n",
+            "| method | seed | " + " | ".join(f"step {step}" for step in steps) + " | end of training |",
+            "|---|---|" + "---|" * (len(steps) + 1),
+        ]
+        for (method, seed), curve in curves.items():
+            cells = [f"{overall_success_rate(curve[step]):.1f}" if step in curve else "-" for step in steps]
+            final = overall_success_rate(runs[method][seed])
+            lines.append(
+                f"| {METHOD_NAMES.get(method, method)} | {seed.removeprefix('seed')} | "
+                + " | ".join(cells)
+                + f" | {final:.1f} |"
+            )
     return "\n".join(lines)
 
 

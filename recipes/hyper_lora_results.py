@@ -19,6 +19,7 @@ import json
 from pathlib import Path
 
 from lerobot_hyper.eval_results import (
+    learning_curve_results,
     mean_and_std,
     overall_success_rate,
     read_eval_info,
@@ -78,8 +79,8 @@ def learning_curve(method_dir: Path, pretrained_dir: Path, seed: str) -> dict[in
     start = pretrained_dir / seed / CURVE_SPLIT / "eval_info.json"
     if start.is_file():
         curve[0] = overall_success_rate(read_eval_info(start))
-    for path in method_dir.glob(f"{seed}/learning_curve/step*/eval_info.json"):
-        curve[int(path.parent.name.removeprefix("step"))] = overall_success_rate(read_eval_info(path))
+    for step, outcomes in learning_curve_results(method_dir / seed).items():
+        curve[step] = overall_success_rate(outcomes)
     final, parameters = (
         method_dir / seed / CURVE_SPLIT / "eval_info.json",
         method_dir / seed / PARAMETERS_FILE,

@@ -219,14 +219,17 @@ def test_detach_mt10_and_fewshot_recipes(tmp_path):
         STEPS=4,
         EVAL_EPISODES=1,
         TASKS="reach-v3,push-v3",
+        CURVE_SEEDS=1000,
         OUT=tmp_path / "mt10",
         RESULTS=tmp_path / "results_mt10",
     )
     printed = run_recipe("detach_mt10.sh", tmp_path, **sizes)
     for method in ("detach_t1", "monolithic"):
-        info = json.loads((tmp_path / "results_mt10" / method / "seed1000" / "eval_info.json").read_text())
-        assert [row["task_group"] for row in info["per_task"]] == ["reach-v3", "push-v3"]
+        for result in ("seed1000", "seed1000/learning_curve/step2"):  # checkpoints every STEPS/3 = 2 steps
+            info = json.loads((tmp_path / "results_mt10" / method / result / "eval_info.json").read_text())
+            assert [row["task_group"] for row in info["per_task"]] == ["reach-v3", "push-v3"]
     assert "| detach (WIN + T=1) | 1 |" in printed and "| monolithic (fused language) | 1 |" in printed
+    assert "| method | seed | step 2 | end of training |" in printed
     again = run_recipe("detach_mt10.sh", tmp_path, **sizes)
     assert "trained (4 steps)" in again and ": train 4 steps" not in again and "evaluated:" in again
 
