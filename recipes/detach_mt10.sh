@@ -49,8 +49,8 @@ TRAINED="$([ -z "$TRAIN_PARAPHRASES" ] || echo _paraphrase_trained)"
 INSTRUCTIONS="${INSTRUCTIONS:-original}"
 SUFFIX="$TRAINED$([ "$INSTRUCTIONS" = original ] || echo "_$INSTRUCTIONS")"
 RESULTS="${RESULTS:-$ROOT/docs/results/detach_mt10_$OBS$SUFFIX}"
-# CURVE_SEEDS="1001": those seeds' runs also evaluate every checkpoint saved before the last (every STEPS/3 steps)
-# into $RESULTS/<method>/seed<k>/learning_curve/step<N>/, the learning curve the printer tabulates.
+# CURVE_SEEDS="1001": those seeds' runs also evaluate every checkpoint they saved (every STEPS/3 steps, the last
+# included) into $RESULTS/<method>/seed<k>/learning_curve/step<N>/, the learning curve the printer tabulates.
 CURVE_SEEDS="${CURVE_SEEDS:-}"
 NUM_WORKERS="${NUM_WORKERS:-1}"
 export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
@@ -156,7 +156,6 @@ for method in $METHODS; do
         for checkpoint in "$run"/checkpoints/[0-9]*; do
           [ -d "$checkpoint" ] || continue  # no checkpoint yet (DRY_RUN)
           step=$(( 10#$(basename "$checkpoint") ))
-          [ "$step" -lt "$STEPS" ] || continue
           evaluate "$checkpoint/pretrained_model" "$RESULTS/$method/seed$seed/learning_curve/step$step" \
             "$OUT/eval$SUFFIX/$method/seed$seed/step$step" "$seed"
         done;;

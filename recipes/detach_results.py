@@ -95,18 +95,17 @@ def results_table(results: Path, methods: list[str] | None = None) -> str:
     if curves:
         steps = sorted({step for curve in curves.values() for step in curve})
         lines += [
-            "\nLearning curve: success over all tasks (%) of the checkpoints saved during training, the last "
-            "column the run's result above.\n",
-            "| method | seed | " + " | ".join(f"step {step}" for step in steps) + " | end of training |",
-            "|---|---|" + "---|" * (len(steps) + 1),
+            "\nLearning curve: success over all tasks (%) of each checkpoint the run saved, evaluated as "
+            "above.\n",
+            "| method | seed | " + " | ".join(f"step {step}" for step in steps) + " |",
+            "|---|---|" + "---|" * len(steps),
         ]
         for (method, seed), curve in curves.items():
             cells = [f"{overall_success_rate(curve[step]):.1f}" if step in curve else "-" for step in steps]
-            final = overall_success_rate(runs[method][seed])
             lines.append(
                 f"| {METHOD_NAMES.get(method, method)} | {seed.removeprefix('seed')} | "
                 + " | ".join(cells)
-                + f" | {final:.1f} |"
+                + " |"
             )
     return "\n".join(lines)
 

@@ -225,11 +225,12 @@ def test_detach_mt10_and_fewshot_recipes(tmp_path):
     )
     printed = run_recipe("detach_mt10.sh", tmp_path, **sizes)
     for method in ("detach_t1", "monolithic"):
-        for result in ("seed1000", "seed1000/learning_curve/step2"):  # checkpoints every STEPS/3 = 2 steps
+        # Checkpoints every STEPS/3 = 2 steps, each evaluated for the learning curve.
+        for result in ("seed1000", "seed1000/learning_curve/step2", "seed1000/learning_curve/step4"):
             info = json.loads((tmp_path / "results_mt10" / method / result / "eval_info.json").read_text())
             assert [row["task_group"] for row in info["per_task"]] == ["reach-v3", "push-v3"]
     assert "| detach (WIN + T=1) | 1 |" in printed and "| monolithic (fused language) | 1 |" in printed
-    assert "| method | seed | step 2 | end of training |" in printed
+    assert "| method | seed | step 2 | step 4 |" in printed
     again = run_recipe("detach_mt10.sh", tmp_path, **sizes)
     assert "trained (4 steps)" in again and ": train 4 steps" not in again and "evaluated:" in again
 
