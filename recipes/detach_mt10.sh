@@ -111,17 +111,22 @@ if [ ! -f "$DATA/meta/info.json" ]; then
 fi
 
 # evaluate <policy path> <result folder> <lerobot-eval output folder> <seed>: lerobot-eval on the tasks, its
-# eval_info.json copied to the result folder; skipped where that result exists.
+# eval_info.json copied to the result folder; skipped where that result exists. An output folder already holding
+# an evaluation newer than the policy (the last checkpoint's, evaluated as the run's result) is copied, not rerun.
 evaluate() {
   if [ -f "$2/eval_info.json" ]; then
     echo "   evaluated: $2/eval_info.json"
     return
   fi
-  echo "== lerobot-eval of $1 on $TASKS, $EVAL_EPISODES episodes per task"
-  run "$BIN/lerobot-eval" --policy.path="$1" --env.type=mw_multitask --env.task="$TASK_LIST" "${ENV_ARGS[@]}" \
-    --eval.n_episodes="$EVAL_EPISODES" --env.instruction_type="$INSTRUCTIONS" \
-    --eval.batch_size="$(( EVAL_EPISODES < 10 ? EVAL_EPISODES : 10 ))" --policy.device=cpu --seed="$4" \
-    --output_dir="$3"
+  if [ "$3/eval_info.json" -nt "$1" ]; then
+    echo "   lerobot-eval output of $1 reused: $3/eval_info.json"
+  else
+    echo "== lerobot-eval of $1 on $TASKS, $EVAL_EPISODES episodes per task"
+    run "$BIN/lerobot-eval" --policy.path="$1" --env.type=mw_multitask --env.task="$TASK_LIST" "${ENV_ARGS[@]}" \
+      --eval.n_episodes="$EVAL_EPISODES" --env.instruction_type="$INSTRUCTIONS" \
+      --eval.batch_size="$(( EVAL_EPISODES < 10 ? EVAL_EPISODES : 10 ))" --policy.device=cpu --seed="$4" \
+      --output_dir="$3"
+  fi
   run mkdir -p "$2"
   run cp "$3/eval_info.json" "$2/eval_info.json"
 }
@@ -150,14 +155,17 @@ for method in $METHODS; do
         --save_freq="$(( (STEPS + 2) / 3 ))" --log_freq=100 --num_workers="$NUM_WORKERS" --seed="$seed" \
         $TRACKING_OFF --output_dir="$run"
     fi
-    evaluate "$run/checkpoints/last/pretrained_model" "$RESULTS/$method/seed$seed" "$OUT/eval$SUFFIX/$method/seed$seed" "$seed"
+    final_eval="$OUT/eval$SUFFIX/$method/seed$seed"
+    evaluate "$run/checkpoints/last/pretrained_model" "$RESULTS/$method/seed$seed" "$final_eval" "$seed"
     case " $CURVE_SEEDS " in
       *" $seed "*)
         for checkpoint in "$run"/checkpoints/[0-9]*; do
           [ -d "$checkpoint" ] || continue  # no checkpoint yet (DRY_RUN)
           step=$(( 10#$(basename "$checkpoint") ))
+          eval_dir="$final_eval/step$step"
+          [ "$checkpoint" -ef "$run/checkpoints/last" ] && eval_dir="$final_eval"
           evaluate "$checkpoint/pretrained_model" "$RESULTS/$method/seed$seed/learning_curve/step$step" \
-            "$OUT/eval$SUFFIX/$method/seed$seed/step$step" "$seed"
+            "$eval_dir" "$seed"
         done;;
     esac
   done

@@ -231,6 +231,12 @@ def test_detach_mt10_and_fewshot_recipes(tmp_path):
             assert [row["task_group"] for row in info["per_task"]] == ["reach-v3", "push-v3"]
     assert "| detach (WIN + T=1) | 1 |" in printed and "| monolithic (fused language) | 1 |" in printed
     assert "| method | seed | step 2 | step 4 |" in printed
+    # The last checkpoint is the run's result: its lerobot-eval output is copied into the curve, not rerun.
+    assert printed.count(" reused: ") == 2
+    results = tmp_path / "results_mt10" / "monolithic" / "seed1000"
+    assert (results / "learning_curve" / "step4" / "eval_info.json").read_text() == (
+        results / "eval_info.json"
+    ).read_text()
     again = run_recipe("detach_mt10.sh", tmp_path, **sizes)
     assert "trained (4 steps)" in again and ": train 4 steps" not in again and "evaluated:" in again
 
