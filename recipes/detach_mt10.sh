@@ -33,6 +33,9 @@ STEPS="${STEPS:-3000}"
 BATCH_SIZE="${BATCH_SIZE:-256}"
 LR="${LR:-1e-3}"
 EVAL_EPISODES="${EVAL_EPISODES:-20}"
+# EPISODE_LENGTH: lerobot-eval's step limit per episode (empty: Meta-World's 500). A failing episode runs to the
+# limit, which makes a rendered evaluation costly; the experts' demos end within 100 steps.
+EPISODE_LENGTH="${EPISODE_LENGTH:-}"
 METHODS="${METHODS:-detach_t3 detach_t1 win_only no_win hyperzero monolithic act}"
 SEEDS="${SEEDS:-1000 1001}"
 OUT="${OUT:-$ROOT/outputs/detach_mt10_$OBS}"
@@ -61,6 +64,7 @@ case "$OBS" in
   pixels) RECORD_ARGS=(--image_size=64 --num_workers=2); ENV_ARGS=(--env.observation_size=64);;
   *) echo "OBS=$OBS: expected state or pixels" >&2; exit 2;;
 esac
+[ -z "$EPISODE_LENGTH" ] || ENV_ARGS+=(--env.episode_length="$EPISODE_LENGTH")
 
 # The CPU-sized detach: a 3 x 128 target MLP (no action chunking, as the paper's clean protocol), 64-d tokens, a
 # 2-layer WIN, 4 heads, the offline MiniLM text encoder.

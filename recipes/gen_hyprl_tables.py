@@ -3,6 +3,7 @@ docs/results/gen_hyprl_*/).
 
     python recipes/gen_hyprl_tables.py metaworld docs/results/gen_hyprl_metaworld
     python recipes/gen_hyprl_tables.py cheetah_vel docs/results/gen_hyprl_cheetah_vel
+    python recipes/gen_hyprl_tables.py metaworld <folder> --page <a docs page with a table block of <folder>>
     python recipes/gen_hyprl_tables.py collect --domain=metaworld --out=outputs/gen_hyprl_metaworld
     --results=<folder>
 
@@ -26,6 +27,8 @@ numbers are printed beside ours for reference (its Tables 1-4).
 """
 
 import argparse
+import contextlib
+import io
 import json
 import re
 import shutil
@@ -33,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_hyper.eval_results import mean_and_std, read_eval_info
+from lerobot_hyper.eval_results import mean_and_std, read_eval_info, update_page_table
 
 TOP_K = (5, 10)
 STATS = ("mean", *(f"top-{k}" for k in TOP_K))
@@ -485,13 +488,22 @@ def collect(domain: str, out: Path, results: Path, settings: list[str]) -> None:
     print(f"collected {domain} results into {results}")
 
 
+def tables(domain: str, folder: Path) -> str:
+    """Every table of a results folder as the printer prints it: also what a docs page's block of it holds."""
+    with contextlib.redirect_stdout(io.StringIO()) as printed:
+        {"metaworld": metaworld, "cheetah_vel": cheetah_vel}[domain](Results(folder))
+    return printed.getvalue().strip()
+
+
 def main():
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     commands = parser.add_subparsers(dest="command", required=True)
     for name in ("metaworld", "cheetah_vel"):
-        commands.add_parser(name).add_argument("results", type=Path)
+        printer = commands.add_parser(name)
+        printer.add_argument("results", type=Path)
+        printer.add_argument("--page", type=Path, help="a docs page whose table of these results is replaced")
     gather = commands.add_parser("collect")
     gather.add_argument("--domain", choices=("metaworld", "cheetah_vel"), required=True)
     gather.add_argument("--out", type=Path, required=True, help="the recipe's OUT")
@@ -501,7 +513,10 @@ def main():
     if args.command == "collect":
         collect(args.domain, args.out, args.results, args.settings)
     else:
-        {"metaworld": metaworld, "cheetah_vel": cheetah_vel}[args.command](Results(args.results))
+        printed = tables(args.command, args.results)
+        print(printed)
+        if args.page:
+            update_page_table(args.page, args.results, printed)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from lerobot.configs.train import TrainPipelineConfig
 from lerobot.configs.types import FeatureType, PolicyFeature
 
 import lerobot_policy_hyper  # noqa: F401  registers the policy types the recipes train
+from lerobot_hyper_envs.metaworld.configuration import MetaworldMultitaskEnvConfig
 
 RECIPES = {
     "detach_libero90.sh": {"TRAIN_EPISODES": "all", "TRAIN_TASK_IDS": "[0]", "HELD_OUT_TASK_IDS": "[0]"},
@@ -142,3 +143,33 @@ def test_mt10_paraphrase_training_reaches_the_policy_config_and_runs_apart(tmp_p
     )
     assert failed.returncode != 0 and "lerobot-train" not in failed.stdout
     assert failed.stderr.strip().splitlines()[-1].startswith("METHODS: act reads no instruction")
+
+
+@pytest.mark.parametrize(("episode_length", "expected"), [(None, 500), ("200", 200)])
+def test_mt10_pixel_evaluation_runs_the_env_the_recipe_configures(episode_length, expected, tmp_path):
+    environment = {"OBS": "pixels", "METHODS": "monolithic", "SEEDS": "1000", "TASKS": "reach-v3,push-v3"}
+    if episode_length:
+        environment["EPISODE_LENGTH"] = episode_length
+    printed = subprocess.run(
+        ["bash", str(REPO_ROOT / "recipes" / "detach_mt10.sh")],
+        env={
+            **os.environ,
+            "DRY_RUN": "1",
+            "OUT": str(tmp_path),
+            "RESULTS": str(tmp_path / "r"),
+            **environment,
+        },
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    evaluations = [
+        shlex.split(line)[1:] for line in printed.splitlines() if "lerobot-eval" in line.split(" ")[0]
+    ]
+    assert evaluations
+    for args in evaluations:
+        env_args = [
+            f"--{a.removeprefix('--env.')}" for a in args if a.startswith("--env.") and "--env.type=" not in a
+        ]
+        env = draccus.parse(MetaworldMultitaskEnvConfig, args=env_args)
+        assert (env.episode_length, env.observation_size, env.obs_type) == (expected, 64, "pixels_agent_pos")

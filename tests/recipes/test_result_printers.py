@@ -236,6 +236,10 @@ def test_printers_render_the_committed_results(folder):
 def test_readme_and_docs_pages_show_what_the_printers_print_from_the_committed_results(monkeypatch):
     printers = {"hyper_lora_da": recipe_module("hyper_lora_results").results_tables}  # by results folder name
     detach_table = recipe_module("detach_results").results_table
+    gen_hyprl_tables = recipe_module("gen_hyprl_tables").tables
+    for folder in COMMITTED:
+        domain = json.loads((folder / "settings.json").read_text())["domain"]
+        printers[folder.name] = lambda path, domain=domain: gen_hyprl_tables(domain, path)
     monkeypatch.chdir(REPO_ROOT)  # the pages name their results folders relative to the repository
     checked = set()
     for page in [REPO_ROOT / "README.md", *sorted((REPO_ROOT / "docs" / "results").glob("*.md"))]:
@@ -244,5 +248,24 @@ def test_readme_and_docs_pages_show_what_the_printers_print_from_the_committed_r
             (shown,) = [m.group(2) for m in page_table_block(results).finditer(text)]
             printer = printers.get(Path(results).name, detach_table)
             assert shown == printer(Path(results)), f"{page.name}: rerun the printer of {results} with --page"
-            checked.add(printer)
-    assert len(checked) == 2, "README.md and docs/results pages show the DeTaCH and the Hyper-LoRA tables"
+            checked.add(Path(results).name)
+    assert "hyper_lora_da" in checked and any(name.startswith("detach_") for name in checked)
+    assert {folder.name for folder in COMMITTED} <= checked, "every committed Gen-HypRL result is on a page"
+
+
+def test_page_option_replaces_only_its_block_and_names_a_bad_page(tmp_path):
+    folder = FIXTURES / "gen_hyprl_metaworld_smoke"
+    page = tmp_path / "page.md"
+    page.write_text(f"intro\n<!-- table: {folder.as_posix()} -->\nold\n<!-- end table -->\noutro\n")
+    run = [sys.executable, str(RECIPES / "gen_hyprl_tables.py"), "metaworld", str(folder), "--page"]
+    subprocess.run([*run, str(page)], capture_output=True, check=True)
+    printed = recipe_module("gen_hyprl_tables").tables("metaworld", folder)
+    block = f"<!-- table: {folder.as_posix()} -->\n{printed}\n<!-- end table -->"
+    assert page.read_text() == f"intro\n{block}\noutro\n"
+    plain = tmp_path / "plain.md"
+    plain.write_text("no block\n")
+    for bad, message in ((tmp_path / "missing.md", "no such file"), (plain, "has no")):
+        failed = subprocess.run([*run, str(bad)], capture_output=True, text=True)
+        assert failed.returncode != 0
+        assert failed.stderr.strip().splitlines()[-1].startswith(f"ValueError: --page={bad}")
+        assert message in failed.stderr.strip().splitlines()[-1]
