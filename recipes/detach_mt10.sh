@@ -88,14 +88,15 @@ method_args() {
     no_win) echo "${DETACH[*]} --policy.use_win=false --policy.num_refinement_steps=3";;
     hyperzero) echo "${DETACH[*]} --policy.hypernetwork=hyperzero --policy.num_refinement_steps=0";;
     monolithic) echo "${DETACH[*]} --policy.hypernetwork=monolithic";;
-    # ACT at a CPU size (LeRobot's defaults are a 51M-parameter model): 128-d, 4 heads, feed-forward 512.
+    # ACT at a CPU size (LeRobot's defaults are a 51M-parameter model): 128-d, 4 heads, feed-forward 512. Its
+    # ResNet-18 (pixels) starts from scratch like detach's: nothing is downloaded, the trunks start equal.
     act)
       if [ -n "$TRAIN_PARAPHRASES" ]; then
         echo "METHODS: act reads no instruction; TRAIN_PARAPHRASES trains the language-conditioned methods" >&2
         return 2
       fi
       echo "--policy.type=act --policy.chunk_size=1 --policy.n_action_steps=1 --policy.dim_model=128
-      --policy.n_heads=4 --policy.dim_feedforward=512";;
+      --policy.n_heads=4 --policy.dim_feedforward=512 --policy.pretrained_backbone_weights=null";;
     *) echo "unknown method '$1' (METHODS)" >&2; return 2;;
   esac
 }

@@ -146,8 +146,10 @@ def test_mt10_paraphrase_training_reaches_the_policy_config_and_runs_apart(tmp_p
 
 
 @pytest.mark.parametrize(("episode_length", "expected"), [(None, 500), ("200", 200)])
-def test_mt10_pixel_evaluation_runs_the_env_the_recipe_configures(episode_length, expected, tmp_path):
-    environment = {"OBS": "pixels", "METHODS": "monolithic", "SEEDS": "1000", "TASKS": "reach-v3,push-v3"}
+def test_mt10_pixel_runs_download_nothing_and_evaluate_the_env_the_recipe_configures(
+    episode_length, expected, tmp_path
+):
+    environment = {"OBS": "pixels", "METHODS": "monolithic act", "SEEDS": "1000", "TASKS": "reach-v3,push-v3"}
     if episode_length:
         environment["EPISODE_LENGTH"] = episode_length
     printed = subprocess.run(
@@ -163,10 +165,13 @@ def test_mt10_pixel_evaluation_runs_the_env_the_recipe_configures(episode_length
         text=True,
         check=True,
     ).stdout
-    evaluations = [
-        shlex.split(line)[1:] for line in printed.splitlines() if "lerobot-eval" in line.split(" ")[0]
-    ]
-    assert evaluations
+    commands = [shlex.split(line) for line in printed.splitlines()]
+    trainings = [args[1:] for args in commands if args and args[0].endswith("lerobot-train")]
+    evaluations = [args[1:] for args in commands if args and args[0].endswith("lerobot-eval")]
+    assert len(trainings) == len(evaluations) == 2
+    # No ImageNet download at run time: ACT's ResNet-18 starts from scratch, as detach's does.
+    act = draccus.parse(TrainPipelineConfig, args=trainings[1]).policy
+    assert act.type == "act" and act.pretrained_backbone_weights is None
     for args in evaluations:
         env_args = [
             f"--{a.removeprefix('--env.')}" for a in args if a.startswith("--env.") and "--env.type=" not in a
