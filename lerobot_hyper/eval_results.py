@@ -96,7 +96,9 @@ def page_table_block(results: str) -> re.Pattern:
 def update_page_table(page: Path, results: Path, table: str) -> None:
     """Replace the page's table of `results` with `table`."""
     if not page.is_file():
-        raise ValueError(f"--page={page}: no such file (expected a docs page with a table block of {results}).")
+        raise ValueError(
+            f"--page={page}: no such file (expected a docs page with a table block of {results.as_posix()})."
+        )
     text = page.read_text()
     block = page_table_block(results.as_posix())
     if not block.search(text):
