@@ -5,9 +5,8 @@ Every path runs Meta-World's scripted expert on the same tasks and episode seeds
 v3.0 to disk (`add_frame` / `save_episode`, images as PNG in the parquet files), timed from the first reset to
 the finished dataset:
 
-- `lerobot_env`: the baseline, LeRobot's `MetaworldEnv` (what the recorder used before): every step rendered
-at its
-  native 480x480 with 4x multisampling and a 4096 shadow map, resized to `--image_size`;
+- `lerobot_env`: the baseline, LeRobot's `MetaworldEnv` (what the recorder used before): every step
+  rendered at its native 480x480 with 4x multisampling and a 4096 shadow map, resized to `--image_size`;
 - `pixels`: `lerobot-hyper-record --image_size=<size>`: the mw_multitask env rendered once at its default size
   (`default_render_size`), no reflection pass;
 - `pixels_workers`: the same with `--num_workers=2` (episodes recorded in 2 worker processes);

@@ -308,6 +308,28 @@ def profile_recording_table(data: dict) -> str:
     return "\n".join(rows)
 
 
+def shadow_map_table(data: dict) -> str:
+    s = data["settings"]
+    rows = [
+        header(data),
+        "",
+        f"{s['task']}, {s['steps']} states, each frame resized to the policy's resolution and compared with "
+        "LeRobot's frame (480x480, 4x multisampling, 4096 shadow map) resized alike; the package's default "
+        f"shadow map: {s['default_shadow_size']}.",
+        "",
+        "| policy resolution | render size | shadow map | ms per frame (fastest) | speed vs 1024 map | "
+        "mean abs error (of 255) | PSNR (dB) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in data["rows"]:
+        rows.append(
+            f"| {row['image_size']} | {row['render_size']} | {row['shadow_size']} | "
+            f"{row['ms_per_frame']:.1f} | {row['vs_1024']:.2f}x | {row['mean_abs_error']:.3f} | "
+            f"{row['psnr']:.1f} |"
+        )
+    return "\n".join(rows)
+
+
 RENDERERS = {
     "control_loop": control_loop_table,
     "training": training_table,
@@ -318,6 +340,7 @@ RENDERERS = {
     "paraphrase_training": paraphrase_training_table,
     "recording": recording_table,
     "profile_recording": profile_recording_table,
+    "shadow_map": shadow_map_table,
 }
 
 

@@ -21,6 +21,7 @@ run bench/bench_hyper_lora.py
 run bench/profile_policies.py
 run bench/bench_recording.py
 run bench/profile_recording.py
+run bench/bench_shadow_map.py
 # LeRobot's own env runs about 2 episodes a minute here: one round with lerobot-eval's video recording.
 run bench/bench_metaworld_env.py --videos 10 --rounds 1
 .venv/bin/python bench/make_readme_table.py

@@ -36,6 +36,7 @@ from ..make_env_routing import route_to_build_vector_envs
 from .constants import (
     ACTION_DIM,
     AGENT_POS_DIM,
+    DEFAULT_SHADOW_SIZE,
     EPISODE_LENGTH,
     FPS,
     INSTRUCTION_TYPES,
@@ -87,7 +88,7 @@ class MetaworldMultitaskEnvConfig(EnvHubConfigMixin, EnvConfig):
     # MuJoCo render quality. LeRobot's (and the recorder's) env uses Meta-World's 4 and 4096; these are
     # cheaper.
     offsamples: int = 0
-    shadowsize: int = 1024
+    shadowsize: int = DEFAULT_SHADOW_SIZE
     # Steps before an episode is cut off (LeRobot's Meta-World env: 500).
     episode_length: int = EPISODE_LENGTH
     # Render the camera for lerobot-eval's videos. Default: only when the policy observes it; a state-only env

@@ -16,6 +16,12 @@ INSTRUCTION_TYPES = ("original", "unseen_paraphrase")
 PARAPHRASE_SET = "metaworld"
 
 
+# MuJoCo's shadow map side for the cheap render: on software OpenGL filling a 1024 map is a large share of a
+# 256 px frame, and with 512 the saved frames are about as close to LeRobot's (4096 map) as with 1024.
+# `python bench/bench_shadow_map.py` measures both (its table: docs/profiling.md).
+DEFAULT_SHADOW_SIZE = 512
+
+
 def default_render_size(observation_size: int) -> int:
     """Twice the policy's resolution, at least 256: on software OpenGL a Meta-World frame costs about the same
     up to 256 px (drawing the meshes dominates), and from there the resized frame is within 1/255 mean

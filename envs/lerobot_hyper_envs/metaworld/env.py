@@ -8,23 +8,22 @@ the same simulator, camera (corner2 with LeRobot's pose patch, flipped upright),
 `info["final_info"]["is_success"]`, with these differences:
 
 - it renders `render_size` frames (default: `default_render_size(observation_size)`) instead of 480x480,
-  with MuJoCo's multisampling off and a 1024 shadow map instead of 4096, and resizes them to
+  with MuJoCo's multisampling off and a `DEFAULT_SHADOW_SIZE` shadow map instead of 4096, and resizes them to
   `observation_size` with `resize_uint8_hwc`, as the demo recorder resizes LeRobot's frames (`render_size=480`
   is the recorder's pipeline; `render_size=observation_size` renders directly, fastest but with aliased
   edges);
 - `obs_type="agent_pos"` skips rendering for policies without cameras, and `full_state=True` adds Meta-World's
   39-d observation as `environment_state` (what the recorder's `--full_state=true` stores);
-- `success_ends_episode=False` keeps simulating after success until the step limit (`info["is_success"]` at
-every
-  step, `final_info` at the limit): for RL on Meta-World's dense reward and for recording post-success states;
+- `success_ends_episode=False` keeps simulating after success until the step limit (`info["is_success"]`
+  at every step, `final_info` at the limit): for RL on Meta-World's dense reward and for recording
+  post-success states;
 - `instruction_type="unseen_paraphrase"` replaces `task_description` by one of the task's held-out paraphrases
   (`paraphrases.json`), chosen from each episode's seed: the episode seeded s gets paraphrase s mod n. The
   seed, not the sub-env's index, so that any n consecutive episodes cover all n paraphrases whatever the
   batch size (`lerobot-eval` seeds episode i of every task with `--seed` + i), and LeRobot >= 0.7, which
   builds every sub-env alike, chooses the same;
-- object and goal positions are drawn from `reset(seed)`, as LeRobot >= 0.6 does, not from NumPy's global RNG
-as
-  LeRobot 0.4.4 does, so an episode depends on its seed only, in any process;
+- object and goal positions are drawn from `reset(seed)`, as LeRobot >= 0.6 does, not from NumPy's global
+  RNG as LeRobot 0.4.4 does, so an episode depends on its seed only, in any process;
 - in LeRobot 0.4.4's vector envs (`replay_after_end=True`), once an episode ends the env replays its last
   transition until the next rollout starts: LeRobot steps every sub-env until the slowest one finishes and
   ignores what follows an episode's end, so simulating and rendering it would be wasted. LeRobot 0.7's vector
@@ -52,6 +51,7 @@ from lerobot_hyper.paraphrases import load_paraphrase_set
 from .constants import (
     ACTION_DIM,
     AGENT_POS_DIM,
+    DEFAULT_SHADOW_SIZE,
     EPISODE_LENGTH,
     FPS,
     INSTRUCTION_TYPES,
@@ -124,7 +124,7 @@ class MetaworldTaskEnv(gym.Env):
         observation_size: int = 128,
         render_size: int | None = None,
         offsamples: int = 0,
-        shadowsize: int = 1024,
+        shadowsize: int = DEFAULT_SHADOW_SIZE,
         episode_length: int = EPISODE_LENGTH,
         success_ends_episode: bool = True,
         render_videos: bool | None = None,

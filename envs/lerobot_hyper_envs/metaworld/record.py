@@ -56,6 +56,7 @@ from lerobot_hyper_envs.dataset_writer import (
 from lerobot_hyper_envs.metaworld.constants import (
     ACTION_DIM,
     AGENT_POS_DIM,
+    DEFAULT_SHADOW_SIZE,
     EPISODE_LENGTH,
     FPS,
     OBS_TYPES,
@@ -106,7 +107,7 @@ class MetaworldRecordConfig:
     # MuJoCo render quality, as mw_multitask's --env.offsamples / --env.shadowsize (LeRobot's env: 4 and
     # 4096).
     offsamples: int = 0
-    shadowsize: int = 1024
+    shadowsize: int = DEFAULT_SHADOW_SIZE
     # Also store the raw 39-d Meta-World observation as `observation.environment_state`.
     full_state: bool = False
     # Keep episodes in which the expert did not succeed (they are counted as failed either way).
