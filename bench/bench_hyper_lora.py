@@ -2,11 +2,10 @@
 run.
 
 - forward: the training forward (`policy.forward(batch)`, autograd on) at batch 32 with 8 distinct
-instructions;
-  Hyper-LoRA generates its adapters once per distinct instruction inside it (goal: <= 1.25x the frozen base);
+  instructions; Hyper-LoRA generates its adapters once per distinct instruction inside it (goal: <= 1.25x the
+  frozen base);
 - select_action: latency at batch 1 with the action queue emptied before each call, so every call predicts a
-chunk
-  (Hyper-LoRA's adapters come from its per-instruction cache, as during an episode);
+  chunk (Hyper-LoRA's adapters come from its per-instruction cache, as during an episode);
 - adapter generation: Hyper-LoRA's one-off cost for a new instruction;
 - trainable parameter counts.
 

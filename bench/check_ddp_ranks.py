@@ -4,9 +4,8 @@ A drop-in for `lerobot-train` (same arguments) that runs LeRobot's own training 
 differs from lerobot-train's only in `find_unused_parameters=False`, so DDP fails at the next step if any
 trainable parameter got no gradient. A policy that trains some parameters only on some steps by design
 (gen_hyprl's hyplatent stage updates its discriminator every `generator_steps_per_discriminator_step` steps)
-is checked with
-`--find_unused_parameters=true`, lerobot-train's own setting; every run also records which trainable
-parameters received a gradient on at least one step, and none may be left out.
+is checked with `--find_unused_parameters=true`, lerobot-train's own setting; every run also records which
+trainable parameters received a gradient on at least one step, and none may be left out.
 
 When training ends every rank reports a digest of its parameters and of the actions it predicts for a fixed
 batch of the dataset's first two instructions. Policies that cache per-instruction generated values (detach's

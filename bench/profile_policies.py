@@ -2,8 +2,7 @@
 
 Profiles (CPU, self time per operator, averaged per call):
 - `select_action` at batch 1, n_action_steps=1, 128 px (as bench_control_loop.py) of detach, detach's plain
-NCHW
-  path (`ObservationEncoder.use_channels_last_on_cpu(False)`: the path before the change in
+  NCHW path (`ObservationEncoder.use_channels_last_on_cpu(False)`: the path before the change in
   docs/profiling.md), hyper_lora, gen_hyprl and ACT;
 - one training step (forward + backward + AdamW) at batch 32 with 8 distinct instructions, 64 px (as
   bench_training.py) of detach, hyper_lora and ACT.

@@ -4,9 +4,9 @@ under their old names for one release.
 Each CLI keeps a table {old flag: new flag} and calls `accept_deprecated_flags` before its parser reads
 `sys.argv` (draccus or argparse alike): an old flag is renamed in place, in both the `--old=value` and the
 `--old value` form, and one line per old flag on stderr names the new flag. Only whole flag names are renamed:
-`--root` is, while
-`--source.root` or `--rooted` are not. Stored settings compared on resume (a writer's `progress.json`, a zoo's
-`build.json`) may come from the previous release: `renamed_settings` reads their keys under the new names.
+`--root` is, while `--source.root` or `--rooted` are not. Stored settings compared on resume (a writer's
+`progress.json`, a zoo's `build.json`) may come from the previous release: `renamed_settings` reads their keys
+under the new names.
 """
 
 import sys

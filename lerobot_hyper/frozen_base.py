@@ -3,12 +3,11 @@ mt_lora).
 
 The adapter's config embeds the base's config (`base_config`, written into its config.json) and, once the
 base's weights are loaded, the base is a sub-module of the adapter policy, so its weights go into the
-adapter's
-`model.safetensors` (`base_embedded`). A saved adapter checkpoint therefore evaluates on its own; only fresh
-training reads `base_policy_path` (a checkpoint directory or a Hub repo id, whose commit is recorded in
-`base_policy_revision`, so every file of the base comes from that one commit). The base's weights load
-strictly (lerobot_hyper.checkpoints). The base's own processors (with the normalisation stats it was trained
-with) become the adapter's processors, so observations and actions mean the same for both.
+adapter's `model.safetensors` (`base_embedded`). A saved adapter checkpoint therefore evaluates on its own;
+only fresh training reads `base_policy_path` (a checkpoint directory or a Hub repo id, whose commit is
+recorded in `base_policy_revision`, so every file of the base comes from that one commit). The base's weights
+load strictly (lerobot_hyper.checkpoints). The base's own processors (with the normalisation stats it was
+trained with) become the adapter's processors, so observations and actions mean the same for both.
 """
 
 import inspect
@@ -50,8 +49,7 @@ def checkpoint_folder(
     path: str, revision: str | None, patterns: list[str], required: str, field_name: str = "base_policy_path"
 ) -> tuple[Path, str | None]:
     """(local folder, Hub commit or None) holding `patterns` of the checkpoint at `path`, which must have the
-    file
-    `required`; errors name the field."""
+    file `required`; errors name the field."""
     snapshot = local_snapshot(path, revision, patterns, field_name, CHECKPOINT_HINT)
     if not (snapshot.folder / required).is_file():
         raise ConfigPathError(f"{field_name}='{path}' has no {required}: {CHECKPOINT_HINT}.")
@@ -164,8 +162,7 @@ def _shape(feature: PolicyFeature | None) -> str:
 
 def build_base_policy(config: FrozenBaseConfig) -> PreTrainedPolicy:
     """The base policy with its pretrained weights (fresh adaptation) or as an architecture whose weights will
-    be
-    loaded from the adapter's own checkpoint (`base_embedded`). All parameters frozen."""
+    be loaded from the adapter's own checkpoint (`base_embedded`). All parameters frozen."""
     policy_class = get_policy_class(config.base.type)
     if config.base_embedded:
         base = policy_class(config.base)
@@ -236,9 +233,8 @@ def count_parameters(module: nn.Module, trainable_only: bool = True) -> int:
 class FrozenBasePolicy(ModelCardHooks, StrictCheckpoints, PreTrainedPolicy):
     """An adapter policy around a frozen base (`self.base`): construction, optimiser parameters, reset, the
     base's loss with the inputs and the loss checked for NaN / inf, and the model card's parameter count.
-    Subclasses set
-    `config_class`, `name` and `model_card_tags`, and ship `model_card_template.md` in their package
-    (`lerobot_hyper.model_card`)."""
+    Subclasses set `config_class`, `name` and `model_card_tags`, and ship `model_card_template.md` in their
+    package (`lerobot_hyper.model_card`)."""
 
     config_class = FrozenBaseConfig  # LeRobot requires both on every subclass; the real ones override them
     name = "frozen_base"

@@ -40,8 +40,7 @@ def local_snapshot(
 ) -> Snapshot:
     """The local folder holding `path`'s files: `path` itself if it is a folder, else a download of the Hub
     repo `path` (of `repo_type`) at `revision` (a branch, tag or commit; None: the default branch) restricted
-    to
-    `allow_patterns` (None: every file)."""
+    to `allow_patterns` (None: every file)."""
     local = Path(path).expanduser()
     if local.is_dir():
         return Snapshot(local, None)

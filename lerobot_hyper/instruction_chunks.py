@@ -24,8 +24,7 @@ from .text_encoders import EncodedText
 
 def generate_in_chunks(generator: nn.Module, text: EncodedText, max_per_chunk: int | None) -> Any:
     """`generator(text)` (a tree of tensors with the instruction axis first); while the generator trains,
-    computed
-    `max_per_chunk` instructions at a time, each chunk checkpointed."""
+    computed `max_per_chunk` instructions at a time, each chunk checkpointed."""
     training = torch.is_grad_enabled() and any(p.requires_grad for p in generator.parameters())
     if max_per_chunk is None or len(text) <= max_per_chunk or not training:
         return generator(text)

@@ -58,8 +58,8 @@ def _folded(conv: nn.Conv2d, norm: nn.Module) -> nn.Conv2d:
 
 def fold_batch_norm(backbone: nn.Module) -> nn.Module | None:
     """An inference copy of a ResNet with every BatchNorm folded into its convolution (one op instead of two
-    per
-    layer, same values up to float rounding), or None when it has no BatchNorm (GroupNorm cannot be folded).
+    per layer, same values up to float rounding), or None when it has no BatchNorm
+    (GroupNorm cannot be folded).
     """
     if not any(isinstance(m, FOLDABLE_NORMS) for m in backbone.modules()):
         return None

@@ -6,11 +6,9 @@ from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
 
 class AdamWCosinePresets:
     """`get_optimizer_preset` / `get_scheduler_preset` of a config whose fields `optimizer_lr`,
-    `optimizer_betas`,
-    `optimizer_weight_decay`, `optimizer_grad_clip_norm`, `scheduler_warmup_steps`, `scheduler_decay_steps`
-    and
-    `scheduler_decay_lr` choose AdamW and LeRobot's cosine decay with warm-up (auto-scaled to a shorter
-    --steps).
+    `optimizer_betas`, `optimizer_weight_decay`, `optimizer_grad_clip_norm`, `scheduler_warmup_steps`,
+    `scheduler_decay_steps` and `scheduler_decay_lr` choose AdamW and LeRobot's cosine decay with warm-up
+    (auto-scaled to a shorter --steps).
     """
 
     def get_optimizer_preset(self) -> AdamWConfig:

@@ -6,9 +6,8 @@
 
 For the checkpoint's training instructions (the dataset's tasks) it prints, per generated layer:
 - row diversity: the mean |cosine similarity| between the rows of a generated weight matrix and the ratio of
-its two
-  largest singular values (a layer whose rows are nearly one vector is rank-1: every hidden unit the same
-  feature);
+  its two largest singular values (a layer whose rows are nearly one vector is rank-1: every hidden unit the
+  same feature);
 - instruction dependence: the distance between two instructions' generated weights relative to their norm;
 and, for one training batch of the dataset (its loss as lerobot-train computes it), the gradient norm reaching
 each hypernetwork component (WIN, each refinement step's modules, the row encoders) and the observation

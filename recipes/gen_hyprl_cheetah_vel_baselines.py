@@ -1,14 +1,12 @@
 """The references Gen-HypRL's Cheetah-Vel policies are compared with, run at the test velocities in MuJoCo:
 
 * nearest-zoo: every zoo policy of the training velocity nearest to the test velocity (the best a lookup in
-the zoo
-  does without a generator);
+  the zoo does without a generator);
 * teacher: the zoo's shared SAC warm start (`lerobot-hyper-zoo --sac_warm_start_steps`) with its velocity
-input set
-  to the test velocity. Every zoo policy is this teacher specialised to one training velocity and trained on a
-  little, so interpolating between zoo policies is close to linear by construction, and the teacher is the
-  upper reference: a generator of those policies matching it interpolates as well as the teacher itself
-  generalises.
+  input set to the test velocity. Every zoo policy is this teacher specialised to one training velocity and
+  trained on a little, so interpolating between zoo policies is close to linear by construction, and the
+  teacher is the upper reference: a generator of those policies matching it interpolates as well as the
+  teacher itself generalises.
 
 Writes JSON for recipes/gen_hyprl_tables.py: {"tasks": {"task_<i>": {"velocity", "returns": [...], ...}}}.
 

@@ -13,8 +13,7 @@ wrote:
     settings.json                     the recipe's sizes (POLICIES: sampled policies per task, ...)
     zoo_summary.json                  the zoo's policies per task and what lerobot-hyper-zoo measured of each
     runs/[<split>/]<method>/seed<k>/eval/<eval split>/<hypformer|generator>/eval_info.json   lerobot-eval's
-    own
-                                      file, without its video_paths (the videos stay in the run's folder)
+                                      own file, without its video_paths (the videos stay in the run's folder)
     runs/<method>/seed<k>/latent_pca.json                         Meta-World: recipes/gen_hyprl_latent_pca.py
     baselines/teacher.json, baselines/<split>/nearest_zoo.json    Cheetah-Vel:
                                                                   recipes/gen_hyprl_cheetah_vel_baselines.py

@@ -73,8 +73,7 @@ def quiet_build(policy_class: type[PreTrainedPolicy], config: PreTrainedConfig) 
 
 def adapter_on(base: str, args: list[str]) -> PreTrainedPolicy:
     """The adapter policy `lerobot-train <args> --policy.base_policy_path=<base>` builds, its base's
-    architecture
-    with fresh weights."""
+    architecture with fresh weights."""
     fields = dict(
         arg.removeprefix(POLICY_PREFIX).split("=", 1) for arg in args if arg.startswith(POLICY_PREFIX)
     )

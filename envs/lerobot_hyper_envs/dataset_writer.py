@@ -4,9 +4,8 @@ hdf5 file, one episode of a source dataset) into a LeRobotDataset at `--dataset.
 rest, the same for all of them:
 
 - Flags: the dataset written is `--dataset.repo_id`, `--dataset.root` and `--dataset.video`
-(`OutputDatasetConfig`,
-  LeRobot's `lerobot-record` names); the previous release's `--repo_id`, `--root` and `--video` are accepted
-  for one more release (`DEPRECATED_DATASET_FLAGS`).
+  (`OutputDatasetConfig`, LeRobot's `lerobot-record` names); the previous release's `--repo_id`, `--root` and
+  `--video` are accepted for one more release (`DEPRECATED_DATASET_FLAGS`).
 
 - Staging: the dataset is written into `<root>.partial/dataset`, in a folder this run creates, and moved to
   `<root>` only once every source episode is done, so `<root>` never holds a partial dataset.

@@ -231,8 +231,7 @@ def make_env(
 ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
     """EnvHub's `make_env`: `{suite: {task_id: SyncVectorEnv of n_envs DeferredEnv}}` for the config `options`
     describe. EnvHub takes the per-env factories and runs them in LeRobot's own vector env (in worker
-    processes
-    with `use_async_envs`), so the vector env here is only their carrier."""
+    processes with `use_async_envs`), so the vector env here is only their carrier."""
     factories: EnvFactories = config_from_options(options).vector_env_factories(n_envs)
     return {
         suite: {

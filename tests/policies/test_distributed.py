@@ -3,8 +3,8 @@ compared.
 
 `accelerate launch --cpu --num_processes=2` starts ONE process: accelerate's CPU launcher runs the script once
 and leaves the ranks to MPI (`--mpirun_hostfile`). Its torchrun launcher, selected by `--multi_gpu`, starts
-the ranks;
-lerobot-train then builds `Accelerator(cpu=True)` (from --policy.device=cpu), which joins them over gloo.
+the ranks; lerobot-train then builds `Accelerator(cpu=True)` (from --policy.device=cpu), which joins them over
+gloo.
 """
 
 import json

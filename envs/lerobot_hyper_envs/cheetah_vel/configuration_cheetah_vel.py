@@ -3,9 +3,8 @@
 `--env.task` is a comma list of Prompt-DT task indices (0-39) and split names (`train`, `test`, `train_10`,
 `train_20`, `train_25`; see `tasks.py`). Each item is one group of `eval_info.json` (`per_group`) with one
 vector env per velocity (`per_task`: `task_group` = the item, `task_id` = the velocity's task index), so a
-single
-`lerobot-eval --env.task=test` reports each velocity and their average: on LeRobot 0.7 through its `envhub`
-integration (`sim_settings`, see `lerobot_hyper_envs.envhub`), on 0.4.4 through `build_vector_envs`
+single `lerobot-eval --env.task=test` reports each velocity and their average: on LeRobot 0.7 through its
+`envhub` integration (`sim_settings`, see `lerobot_hyper_envs.envhub`), on 0.4.4 through `build_vector_envs`
 (`lerobot_hyper_envs.make_env_routing`). This module imports no simulator: MuJoCo is imported when an env is
 built.
 """

@@ -3,8 +3,7 @@ schema.
 
 LIBERO has no scripted experts, so the demos are the human teleoperation files LIBERO distributes
 (`<task>_demo.hdf5`: `data/demo_<i>/actions` and `.../states`, the flattened MuJoCo state before each action,
-and
-`data.attrs["problem_info"]` with the instruction). Each demo is replayed the way OpenVLA regenerated the
+and `data.attrs["problem_info"]` with the instruction). Each demo is replayed the way OpenVLA regenerated the
 datasets the Hub's LIBERO sets come from: LeRobot's own `LiberoEnv` (the env of `lerobot-eval
 --env.type=libero`) is put into the demo's first state and steps through its actions; frames are what that env
 then shows a policy (`schema.observation_to_frame`). A replay stops when the simulator reports success; demos

@@ -2,12 +2,10 @@
 observations.
 
 `--env.task` is a comma list of ManiSkill env ids (`PickCube-v1,StackCube-v1`; see `tasks.py`); each is one
-group of
-`eval_info.json`. `--env.obs_format=bridge|fractal` picks the camera key and state layout of the Bridge or
-fractal LeRobotDatasets (`formats.py`). The type name avoids the substrings "metaworld" and "libero", which
-LeRobot 0.4/0.5 route to their own env builders. LeRobot 0.7 builds it through its `envhub` integration
-(`sim_settings`, see
-`lerobot_hyper_envs.envhub`), LeRobot 0.4.4 through `build_vector_envs`
+group of `eval_info.json`. `--env.obs_format=bridge|fractal` picks the camera key and state layout of the
+Bridge or fractal LeRobotDatasets (`formats.py`). The type name avoids the substrings "metaworld" and
+"libero", which LeRobot 0.4/0.5 route to their own env builders. LeRobot 0.7 builds it through its `envhub`
+integration (`sim_settings`, see `lerobot_hyper_envs.envhub`), LeRobot 0.4.4 through `build_vector_envs`
 (`lerobot_hyper_envs.make_env_routing`). This module imports no ManiSkill: it is imported when an env is
 built.
 

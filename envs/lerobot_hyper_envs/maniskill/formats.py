@@ -3,8 +3,7 @@
 - `bridge` (IPEC-COMMUNITY/bridge_orig_lerobot, WidowX): camera `observation.images.image_0` (256x256), an 8-d
   `observation.state` = end-effector x, y, z, roll, pitch, yaw, a zero pad, gripper; a 7-d `action`.
 - `fractal` (IPEC-COMMUNITY/fractal20220817_data_lerobot, Google robot): camera `observation.images.image`
-(256x320),
-  an 8-d `observation.state` = x, y, z, quaternion x, y, z, w, gripper; a 7-d `action`.
+  (256x320), an 8-d `observation.state` = x, y, z, quaternion x, y, z, w, gripper; a 7-d `action`.
 
 Here the end effector is the robot's TCP in its base frame and the gripper is its opening in [0, 1] (1 =
 open). The action is ManiSkill's `pd_ee_delta_pose` (normalised to [-1, 1]: translation / 0.1 m, XYZ-Euler

@@ -3,8 +3,7 @@
 The benchmark splits (MT10, MT50, ML10 and ML45 train/test) come from the installed `metaworld` package's
 static env dicts, so they follow whatever that release defines; building the benchmark objects
 (`metaworld.MT10()`, ...) would instantiate every environment and is much slower. LeRobot's difficulty groups
-(`easy`, `medium`, `hard`,
-`very_hard`) are the ones `--env.type=metaworld` accepts.
+(`easy`, `medium`, `hard`, `very_hard`) are the ones `--env.type=metaworld` accepts.
 """
 
 import json

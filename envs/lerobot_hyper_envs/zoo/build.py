@@ -17,9 +17,8 @@ Sources:
   steps per velocity from scratch are out of reach; it relabels Cheetah-Vel's reward for other velocities,
   which Meta-World's tasks (other rewards, other objects) do not allow.
 * `--source=bc`: behaviour cloning on a LeRobotDataset of demos (`lerobot-hyper-record`);
-`--env.type=mw_multitask`
-  measures and records each policy (LeRobot's `--env.type=metaworld` measures only: its episodes end at
-  success).
+  `--env.type=mw_multitask` measures and records each policy (LeRobot's `--env.type=metaworld` measures only:
+  its episodes end at success).
 
 An interrupted build continues with the same command plus `--resume=true` (`writer.py` says what is kept).
 

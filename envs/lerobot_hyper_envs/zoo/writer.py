@@ -6,12 +6,11 @@ What a build leaves on disk at any moment:
     build.json            the build's configuration; `--resume=true` continues only the same build
     .build_journal        every path the build created, written before the path is: what a resume may remove
     manifest.json         the tasks finished so far (`completed_tasks`) and their policies; rewritten
-    atomically
-                          after each task, so an interrupted build stays loadable
+                          atomically after each task, so an interrupted build stays loadable
     policies/...          one file per policy, each written atomically
     rollouts_by_task/<t>  each finished task's rollouts (a LeRobotDataset; `<t>.partial` while being recorded)
-    rollouts/             all tasks' rollouts in one LeRobotDataset, written at the end (`rollouts.partial`
-    first)
+    rollouts/             all tasks' rollouts in one LeRobotDataset, written at the end
+                          (`rollouts.partial` first)
 
 A resumed build keeps the finished tasks, and removes what the interrupted one created but did not finish
 (journalled paths the manifest does not reference): nothing it did not create is ever removed or overwritten.

@@ -222,8 +222,8 @@ class DetachPolicy(ModelCardHooks, StrictCheckpoints, PreTrainedPolicy):
 
     def _get_default_peft_targets(self) -> dict:
         """LeRobot's `--peft` flow (`lerobot-train --policy.path=<detach checkpoint>
-        --peft.method_type=LORA`): LoRA
-        on the feed-forward layers of the hypernetwork, the layers Hyper-LoRA adapts on a detach base."""
+        --peft.method_type=LORA`): LoRA on the feed-forward layers of the hypernetwork, the layers Hyper-LoRA
+        adapts on a detach base."""
         return {"target_modules": DEFAULT_LORA_TARGETS[self.name].pattern, "modules_to_save": []}
 
 

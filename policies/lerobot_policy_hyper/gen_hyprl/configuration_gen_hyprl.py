@@ -13,12 +13,10 @@ the condition (`--policy.noise_dim=4 --policy.condition=task_parameter`).
 
 Deviations, each a named switch (ablation rows of the recipes):
 - `generator_reconstruction_weight=1000`: the authors' code adds 1e3 * MSE(generated latent, the paired
-policy's
-  latent) to the generator's loss (Eq. 3 has no such term);
+  policy's latent) to the generator's loss (Eq. 3 has no such term);
 - `behaviour_condition=trajectory`: the condition is h alone, as the authors' code (`traj` embeddings);
 - `pairing=task`: each training episode (e.g. an expert demo) is paired with a random zoo policy of its task,
-for
-  zoos without rollouts (no simulator, e.g. LIBERO behaviour-cloning zoos);
+  for zoos without rollouts (no simulator, e.g. LIBERO behaviour-cloning zoos);
 - `residue_loss=smooth_l1`: the authors' code's Eq. 7.
 """
 

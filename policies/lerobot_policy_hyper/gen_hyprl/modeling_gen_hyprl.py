@@ -3,10 +3,10 @@ MLP.
 
 Training is staged by config: four `lerobot-train` runs, each starting from the previous run's checkpoint.
 
-    1. --policy.type=gen_hyprl --policy.stage=autoencoder --policy.zoo_path=ZOO   parameter autoencoder (Eq.
-    1)
-    2. --policy.path=<run 1>/checkpoints/last/pretrained_model --policy.stage=embedding   (Eq. 2; behaviour
-    only)
+    1. --policy.type=gen_hyprl --policy.stage=autoencoder --policy.zoo_path=ZOO   parameter autoencoder
+       (Eq. 1)
+    2. --policy.path=<run 1>/checkpoints/last/pretrained_model --policy.stage=embedding
+       (Eq. 2; behaviour only)
     3. --policy.path=<run 2 (or 1)>/... --policy.stage=hyplatent   generator + discriminator + Q (Eqs. 3-5)
     4. --policy.path=<run 3>/... --policy.stage=hypformer   (Eqs. 6-9)
 
@@ -16,14 +16,13 @@ optimiser per run from the policy's preset, so each run reproduces one stage's r
 leaves a checkpoint that can be inspected or evaluated (stage 3 already acts, without HypFormer).
 
 Data: `--policy.zoo_path` is the policy zoo and `--dataset.*` its rollouts dataset (`<zoo>/rollouts`, written
-by
-`lerobot-hyper-zoo`), where every episode is a rollout of one zoo policy. A batch's frames stand for their
+by `lerobot-hyper-zoo`), where every episode is a rollout of one zoo policy. A batch's frames stand for their
 episodes; each episode trains with the policy that produced it (`training_data.py`,
-`--policy.pairing=own_rollout`), so
-`--batch_size` is the number of (zoo policy, its own trajectory) pairs per step, as the authors' batch of 128.
-Images are never decoded by the policy itself; the condition is the episode's behaviour embedding tau_e = (h,
-v) (`--policy.condition=behaviour`; h alone with `--policy.behaviour_condition=trajectory`) or the zoo's task
-parameter (`task_parameter`, Cheetah-Vel's velocity).
+`--policy.pairing=own_rollout`), so `--batch_size` is the number of (zoo policy, its own trajectory) pairs per
+step, as the authors' batch of 128. Images are never decoded by the policy itself; the condition is the
+episode's behaviour embedding tau_e = (h, v) (`--policy.condition=behaviour`; h alone with
+`--policy.behaviour_condition=trajectory`) or the zoo's task parameter (`task_parameter`, Cheetah-Vel's
+velocity).
 
 Acting: the instruction (`task`) maps to conditions: the behaviour embeddings of the task's prompt
 demonstrations (`--policy.prompt_dataset_*`, one per sampled policy in turn), the stored mean condition of a

@@ -5,8 +5,7 @@ Defaults follow the paper (../shared/papers/hyper-lora.txt, §3.2, §4.1, Append
 layers of every transformer block, a context embedding of 128, an MLP context encoder of 2 layers with hidden
 size 128 or a Transformer of 2 layers, 4 heads and MLP hidden size 256, dropout 0.1 on the context embedding,
 and the scale alpha of `h = W x + alpha W_up W_down x` (§2.2). The base policy, its features and its
-processors come from
-`base_policy_path` (lerobot_hyper.frozen_base).
+processors come from `base_policy_path` (lerobot_hyper.frozen_base).
 """
 
 from dataclasses import dataclass

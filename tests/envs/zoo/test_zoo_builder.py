@@ -82,8 +82,7 @@ class ScriptedExpert:
 
 def test_rollouts_run_past_success_for_the_post_success_states():
     """A recorded rollout continues `post_success_steps` steps after its success step; until then it is the
-    episode
-    lerobot-eval runs (which ends at success)."""
+    episode lerobot-eval runs (which ends at success)."""
     env_cfg = MetaworldMultitaskEnvConfig(task="reach-v3", obs_type="agent_pos", full_state=True)
     recorded = {}
     for name, env_fn, post_success in (
@@ -318,8 +317,7 @@ def test_sac_checkpoints_are_zoo_mlps():
 @pytest.mark.parametrize("env_type", ["metaworld", "mw_multitask"])
 def test_zoo_policies_are_measured_in_either_metaworld_env(env_type, monkeypatch):
     """The zoo builder's evaluator runs one sub-env per policy in the real simulator and reports each one's
-    success
-    and return (episodes cut short: success semantics, not skill, are under test)."""
+    success and return (episodes cut short: success semantics, not skill, are under test)."""
     from lerobot.envs.configs import MetaworldEnv
 
     import lerobot_policy_hyper  # noqa: F401  registers --env.type=mw_multitask

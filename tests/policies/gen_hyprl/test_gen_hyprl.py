@@ -74,8 +74,7 @@ def one_thread():
 
 def make_gen_policy(stage: str, zoo, dataset_root, repo_id: str = REPO_ID, **overrides):
     """A gen_hyprl on the tiny behaviour-cloning zoo, which has no rollouts: its demos are paired by task
-    unless
-    `overrides` say otherwise."""
+    unless `overrides` say otherwise."""
     torch.manual_seed(0)
     config = GenHypRLConfig(
         stage=stage,

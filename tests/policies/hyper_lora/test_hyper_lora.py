@@ -141,8 +141,7 @@ def test_batched_lora_routes_per_instruction_calls_and_rejects_other_row_counts(
 
 def test_detach_declares_the_per_instruction_base_protocol(base_dirs):
     """hyper_lora routes detach's adapted layers and drops its caches through the protocol the base declares:
-    a
-    renamed method or a lost declaration fails here, not at run time."""
+    a renamed method or a lost declaration fails here, not at run time."""
     from lerobot_policy_hyper.detach.modeling_detach import DetachPolicy
 
     assert DetachPolicy.instruction_method is DetachPolicy.generate_weights
