@@ -10,8 +10,8 @@ videos are recorded of up to 10 episodes per task: LeRobot's env renders every v
 `mw_multitask` hands over the frame it observed. The run also times the rollouts alone (no videos), as after a
 task's first 10 episodes.
 
-    python bench/bench_metaworld_env.py                  # 2 tasks x 3 episodes, batch 3, 2 rounds, both video
-    modes
+    python bench/bench_metaworld_env.py                  # 2 tasks x 3 episodes, batch 3, 2 rounds,
+                                                         # both video modes
     python bench/bench_metaworld_env.py --videos 0       # the rollouts alone
     python bench/bench_metaworld_env.py --tasks=MT10 --n_episodes=2 --batch_size=2 --rounds=1
 """

@@ -11,7 +11,7 @@
 Writes JSON for recipes/gen_hyprl_tables.py: {"tasks": {"task_<i>": {"velocity", "returns": [...], ...}}}.
 
     python recipes/gen_hyprl_cheetah_vel_baselines.py nearest_zoo --zoo=outputs/gen_hyprl_cheetah_vel/zoo \
-        --train=train_10 --test 2 7 15 23 26
+        --train=train_10 --test 2 7 15 23 26 \
         --output=outputs/gen_hyprl_cheetah_vel/baselines/train_10/nearest_zoo.json
     python recipes/gen_hyprl_cheetah_vel_baselines.py teacher --zoo=outputs/gen_hyprl_cheetah_vel/zoo \
         --test 2 7 15 23 26 --episodes=20 --output=outputs/gen_hyprl_cheetah_vel/baselines/teacher.json

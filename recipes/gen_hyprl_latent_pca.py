@@ -12,8 +12,8 @@ Writes <output>.json (every number), <output>_own_task.png (the rates, bars per 
 (for each --plot_tasks task, a 2-D PCA fitted on its zoo and generated latents: HypLatent left, HypFormer
 right; generated red, ground truth blue, as the paper's Fig. 4).
 
-    python recipes/gen_hyprl_latent_pca.py
-    --policy_path=outputs/.../hypformer/checkpoints/last/pretrained_model \
+    python recipes/gen_hyprl_latent_pca.py \
+        --policy_path=outputs/.../hypformer/checkpoints/last/pretrained_model \
         --zoo_path=outputs/gen_hyprl_metaworld/zoo --prompt_dataset_repo_id=local/mw_seen_demos \
         --prompt_dataset_root=outputs/gen_hyprl_metaworld/demos --plot_tasks button-press-v3 dial-turn-v3 \
         --output=outputs/latent_pca

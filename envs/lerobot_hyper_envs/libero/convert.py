@@ -16,10 +16,9 @@ The dataset is written to `<root>.partial` and moved to `--dataset.root` when co
 `lerobot-eval --rename_map='{"observation.images.image2": "observation.images.wrist_image"}'`.)
 
 Example:
-    lerobot-hyper-libero-convert --source.repo_id=IPEC-COMMUNITY/libero_90_no_noops_lerobot
-    --source.root=/data/l90 \
+    lerobot-hyper-libero-convert --source.repo_id=IPEC-COMMUNITY/libero_90_no_noops_lerobot \
+        --source.root=/data/l90 --dataset.root=data/libero90 \
         --rename_map='{"observation.images.wrist_image": "observation.images.image2"}'
-        --dataset.root=data/libero90
 """
 
 import logging

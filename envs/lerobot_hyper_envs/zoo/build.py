@@ -23,9 +23,9 @@ Sources:
 An interrupted build continues with the same command plus `--resume=true` (`writer.py` says what is kept).
 
 Examples:
-    lerobot-hyper-zoo --source=sac --env.type=mw_multitask --env.task=reach-v3,door-open-v3
-    --env.obs_type=agent_pos \
-        --env.full_state=true --output_dir=zoo/mw --steps=300000 --save_from_step=150000 --save_every=5000
+    lerobot-hyper-zoo --source=sac --env.type=mw_multitask --env.task=reach-v3,door-open-v3 \
+        --env.obs_type=agent_pos --env.full_state=true --output_dir=zoo/mw --steps=300000 \
+        --save_from_step=150000 --save_every=5000
     lerobot-hyper-zoo --source=sac --env.type=cheetah_vel --env.task=train --output_dir=zoo/cheetah_vel \
         --sac_warm_start_steps=80000 --steps=2000 --save_from_step=250 --save_every=250
     lerobot-hyper-zoo --source=bc --dataset.repo_id=local/mw --dataset.root=data/mw --env.type=mw_multitask \
