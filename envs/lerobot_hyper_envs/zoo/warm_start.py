@@ -22,6 +22,7 @@ always whole.
 import json
 import logging
 import shutil
+import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -31,6 +32,7 @@ from gymnasium import spaces
 from safetensors.torch import load_file, save_file
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
 from torch import nn
 
 from lerobot_hyper.target_mlp import GeneratedWeights
@@ -119,6 +121,28 @@ class VelocityRelabellingBuffer(ReplayBuffer):
                 np.float32
             ),
         }
+
+
+class LogProgress(BaseCallback):
+    """Logs the step count, rate and time left every `every` steps: the warm start trains for tens of minutes
+    on a CPU with nothing else printed."""
+
+    def __init__(self, total_steps: int, every: int):
+        super().__init__()
+        self.total_steps, self.every = total_steps, every
+
+    def _on_training_start(self) -> None:
+        self.started = time.monotonic()
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every == 0:
+            rate = self.n_calls / (time.monotonic() - self.started)
+            left = (self.total_steps - self.n_calls) / rate
+            logging.info(
+                f"SAC warm start: step {self.n_calls}/{self.total_steps}, {rate:.0f} steps/s, "
+                f"{left / 60:.0f} min left"
+            )
+        return True
 
 
 def _teacher_info(
@@ -220,7 +244,7 @@ def train_teacher(
         return load_teacher(folder, env, info, policy_kwargs, sac_kwargs)
     model = _new_teacher(env, velocities, seed, policy_kwargs, sac_kwargs)
     logging.info(f"SAC warm start: {steps} steps over {len(velocities)} training velocities")
-    model.learn(total_timesteps=steps)
+    model.learn(total_timesteps=steps, callback=LogProgress(steps, every=max(1, steps // 20)))
     save_teacher(model, info, folder, staging)
     return model
 

@@ -1,6 +1,8 @@
 """The shared SAC warm start of Cheetah-Vel zoos: relabelled replay, exact folding of the velocity input,
 storage without pickle and reuse, the teacher as a zoo policy at any velocity."""
 
+import logging
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -15,6 +17,7 @@ from lerobot_hyper_envs.cheetah_vel.env import cheetah_vel_reward  # noqa: E402
 from lerobot_hyper_envs.zoo.sac import sac_policy_kwargs  # noqa: E402
 from lerobot_hyper_envs.zoo.warm_start import (  # noqa: E402
     NETWORKS_FILE,
+    LogProgress,
     specialise,
     teacher_policy_at,
     train_teacher,
@@ -142,3 +145,13 @@ def test_the_teacher_runs_as_a_zoo_policy_at_any_velocity(teacher):
     torch.testing.assert_close(
         act(states, teacher_policy_at(cache, velocity), ARCHITECTURE), expected, atol=1e-5, rtol=1e-5
     )
+
+
+def test_training_logs_its_progress(caplog):
+    env = FlattenObservation(gym.make(GYM_ID, target_velocity=VELOCITIES[1], render_mode=None))
+    model = sb3.SAC("MlpPolicy", env, seed=0, device="cpu", learning_starts=100)
+    with caplog.at_level(logging.INFO):
+        model.learn(total_timesteps=30, callback=LogProgress(30, every=10))
+    messages = [record.getMessage() for record in caplog.records]
+    steps = [message.split(",")[0] for message in messages if message.startswith("SAC warm start")]
+    assert steps == [f"SAC warm start: step {n}/30" for n in (10, 20, 30)]
