@@ -4,7 +4,8 @@
 # generator conditioned on the target velocity, zero-shot on the 5 test velocities (Prompt-DT tasks 2, 7, 15, 23,
 # 26), with and without HypFormer, average return over 200-step episodes through lerobot-eval. Beside it: the zoo's
 # policies of the nearest training velocity, and the warm-start teacher at the test velocity (the upper reference:
-# every zoo policy is that teacher specialised to one velocity; recipes/gen_hyprl_cheetah_vel_baselines.py).
+# every zoo policy is that teacher specialised to one velocity; recipes/gen_hyprl_cheetah_vel_baselines.py), and the
+# nearest zoo policies encoded and decoded by each run's autoencoder (what its latent space keeps of the zoo).
 #
 # One run per split, method and seed, each resumable: a rerun skips every finished step and redoes an interrupted
 # one. Results are collected in RESULTS, where recipes/gen_hyprl_tables.py renders every table from them.
@@ -86,6 +87,11 @@ for split in $SPLITS; do
           --policy.stage="$stage" "${data[@]}" --seed="$seed"
         previous="$run/train/$stage"
       done
+      # What the autoencoder keeps of the zoo: the nearest-zoo policies encoded and decoded by this run.
+      round_trip="$OUT/baselines/$split/$method/seed$seed/autoencoder.json"
+      [[ -f "$round_trip" ]] || python "$HERE/gen_hyprl_cheetah_vel_baselines.py" autoencoder --zoo="$ZOO" \
+        --train="$split" --test $TEST_TASKS --policy_path="$previous/checkpoints/last/pretrained_model" \
+        --output="$round_trip"
       # 4. Zero-shot on the test velocities, one lerobot-eval per variant (reports each velocity).
       for variant in hypformer generator; do
         dir="$run/eval/test/$variant"

@@ -6,7 +6,10 @@
   input set to the test velocity. Every zoo policy is this teacher specialised to one training velocity and
   trained on a little, so interpolating between zoo policies is close to linear by construction, and the
   teacher is the upper reference: a generator of those policies matching it interpolates as well as the
-  teacher itself generalises.
+  teacher itself generalises;
+* autoencoder: the nearest-zoo policies encoded and decoded by a trained Gen-HypRL checkpoint's parameter
+  autoencoder (`--policy_path`). Every generated policy is decoded by it, so this is what the latent space
+  keeps of the zoo: a generator cannot do better than the autoencoder lets it.
 
 Writes JSON for recipes/gen_hyprl_tables.py: {"tasks": {"task_<i>": {"velocity", "returns": [...], ...}}}.
 
@@ -15,6 +18,10 @@ Writes JSON for recipes/gen_hyprl_tables.py: {"tasks": {"task_<i>": {"velocity",
         --output=outputs/gen_hyprl_cheetah_vel/baselines/train_10/nearest_zoo.json
     python recipes/gen_hyprl_cheetah_vel_baselines.py teacher --zoo=outputs/gen_hyprl_cheetah_vel/zoo \
         --test 2 7 15 23 26 --episodes=20 --output=outputs/gen_hyprl_cheetah_vel/baselines/teacher.json
+    RUN=outputs/gen_hyprl_cheetah_vel/runs/train/paper/seed0 CKPT=checkpoints/last/pretrained_model
+    python recipes/gen_hyprl_cheetah_vel_baselines.py autoencoder --zoo=outputs/gen_hyprl_cheetah_vel/zoo \
+        --train=train --test 2 7 15 23 26 --policy_path=$RUN/train/hypformer/$CKPT \
+        --output=outputs/gen_hyprl_cheetah_vel/baselines/train/paper/seed0/autoencoder.json
 """
 
 import argparse
@@ -27,7 +34,7 @@ from lerobot_hyper_envs.cheetah_vel import CheetahVelEnvConfig, instruction_for_
 from lerobot_hyper_envs.cheetah_vel.tasks import TEST_TASKS, VELOCITIES, resolve_task_indices
 from lerobot_hyper_envs.zoo.rollouts import ZooEvaluator
 from lerobot_policy_hyper.gen_hyprl.zoo.featurizer import ZooFeaturizer
-from lerobot_policy_hyper.gen_hyprl.zoo.format import PolicyZoo
+from lerobot_policy_hyper.gen_hyprl.zoo.format import PolicyZoo, flatten_weights
 
 WARM_START = "warm_start"
 
@@ -37,9 +44,13 @@ def evaluator(zoo: PolicyZoo, episodes: int, seed: int) -> ZooEvaluator:
     return ZooEvaluator(CheetahVelEnvConfig(render_mode=None), featurizer, episodes, seed)
 
 
-def nearest_zoo_returns(zoo: PolicyZoo, train: str, test: list[int], episodes: int, seed: int) -> dict:
+def nearest_zoo_returns(
+    zoo: PolicyZoo, train: str, test: list[int], episodes: int, seed: int, policy_path: str | None = None
+) -> dict:
     """Per test task: the nearest training task and the return of each of its zoo policies at the test
-    velocity."""
+    velocity; with `policy_path`, of each of them after that checkpoint's autoencoder encoded and decoded
+    it."""
+    autoencode = round_trip(policy_path) if policy_path else None
     train_tasks = resolve_task_indices(train)
     measure = evaluator(zoo, episodes, seed)
     results = {}
@@ -50,6 +61,8 @@ def nearest_zoo_returns(zoo: PolicyZoo, train: str, test: list[int], episodes: i
             weights = [
                 torch.cat(layer) for layer in zip(*(zoo.load_weights(e) for e in entries), strict=True)
             ]
+            if autoencode:
+                weights = autoencode(weights)
             measured = measure.measure(instruction_for_velocity(VELOCITIES[index]), weights)
             results[f"task_{index}"] = {
                 "velocity": VELOCITIES[index],
@@ -60,6 +73,19 @@ def nearest_zoo_returns(zoo: PolicyZoo, train: str, test: list[int], episodes: i
     finally:
         measure.close()
     return results
+
+
+def round_trip(policy_path: str):
+    """zoo weights -> the same policies through the checkpoint's parameter autoencoder (encode, decode)."""
+    from lerobot_policy_hyper.gen_hyprl.modeling_gen_hyprl import GenHypRLPolicy
+
+    policy = GenHypRLPolicy.from_pretrained(policy_path).eval()
+
+    def autoencode(weights):
+        with torch.no_grad():
+            return policy.decode_latents(policy.encode_policies(flatten_weights(weights)))
+
+    return autoencode
 
 
 def teacher_returns(zoo: PolicyZoo, test: list[int], episodes: int, seed: int) -> dict:
@@ -91,19 +117,28 @@ def main():
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("baseline", choices=("nearest_zoo", "teacher"))
+    parser.add_argument("baseline", choices=("nearest_zoo", "teacher", "autoencoder"))
     parser.add_argument("--zoo", required=True)
-    parser.add_argument("--train", help="nearest_zoo: the training split (or task indices) the generator saw")
+    parser.add_argument(
+        "--train", help="nearest_zoo, autoencoder: the training split (or task indices) the generator saw"
+    )
+    parser.add_argument("--policy_path", help="autoencoder: a trained gen_hyprl checkpoint of that split")
     parser.add_argument("--test", nargs="+", type=int, default=list(TEST_TASKS), help="test task indices")
     parser.add_argument("--episodes", type=int, default=1, help="episodes per zoo policy / of the teacher")
     parser.add_argument("--seed", type=int, default=1000)
     parser.add_argument("--output", type=Path, required=True)
     args = parser.parse_args()
     zoo = PolicyZoo(args.zoo)
-    if args.baseline == "nearest_zoo":
+    if args.baseline in ("nearest_zoo", "autoencoder"):
         if not args.train:
-            raise SystemExit("nearest_zoo needs --train=<split>.")
-        tasks = nearest_zoo_returns(zoo, args.train, args.test, args.episodes, args.seed)
+            raise SystemExit(
+                f"--train: {args.baseline} needs the training split (expected e.g. --train=train)."
+            )
+        if args.baseline == "autoencoder" and not args.policy_path:
+            raise SystemExit(
+                "--policy_path: autoencoder needs a trained gen_hyprl checkpoint (its pretrained_model)."
+            )
+        tasks = nearest_zoo_returns(zoo, args.train, args.test, args.episodes, args.seed, args.policy_path)
     else:
         tasks = teacher_returns(zoo, args.test, args.episodes, args.seed)
     args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -16,7 +16,7 @@ wrote:
                                       own file, without its video_paths (the videos stay in the run's folder)
     runs/<method>/seed<k>/latent_pca.json                         Meta-World: recipes/gen_hyprl_latent_pca.py
     baselines/teacher.json, baselines/<split>/nearest_zoo.json    Cheetah-Vel:
-                                                                  recipes/gen_hyprl_cheetah_vel_baselines.py
+    baselines/<split>/<method>/seed<k>/autoencoder.json           recipes/gen_hyprl_cheetah_vel_baselines.py
 
 Evaluation episode e of a task ran sampled policy e mod POLICIES (one episode each): each policy's score is
 its mean over its episodes; per task we report the mean over the sampled policies and the mean of the best 5
@@ -304,6 +304,16 @@ def baseline_returns(path: Path) -> dict[str, list[float]]:
     return {task: data["returns"] for task, data in json.loads(path.read_text())["tasks"].items()}
 
 
+def autoencoder_returns(method_baselines: Path) -> dict[str, list[float]]:
+    """{task: [mean return per seed]} of the nearest-zoo policies through each seed's autoencoder
+    (`baselines/<split>/<method>/seed<k>/autoencoder.json`); empty where none was measured."""
+    per_task: dict[str, list[float]] = {}
+    for path in sorted(method_baselines.glob("seed*/autoencoder.json"), key=lambda p: natural_order(str(p))):
+        for task, returns in baseline_returns(path).items():
+            per_task.setdefault(task, []).append(float(np.mean(returns)))
+    return per_task
+
+
 def cheetah_vel(results: Results) -> None:
     print_settings(results)
     zoo_table(results, "return")
@@ -325,14 +335,17 @@ def cheetah_vel(results: Results) -> None:
         *(f"{VARIANTS[v]} {s}" for v in VARIANTS for s in ("mean", "top-5")),
         "nearest-zoo mean",
         "nearest-zoo best",
+        "nearest-zoo through the autoencoder",
         "teacher",
     ]
+    round_trip = autoencoder_returns(results.root / "baselines" / largest / main)
     rows = []
     for task in tasks:
         row = [task, *(cell(stats[v].get(task, {}).get(s)) for v in VARIANTS for s in ("mean", "top-5"))]
         row += [
             cell([float(np.mean(nearest[task]))]) if task in nearest else "-",
             cell([float(np.max(nearest[task]))]) if task in nearest else "-",
+            cell(round_trip.get(task)),
             cell([float(np.mean(teacher[task]))]) if task in teacher else "-",
         ]
         rows.append(row)
@@ -341,11 +354,13 @@ def cheetah_vel(results: Results) -> None:
             "**average**",
             *(cell(averages(stats[v], s)) for v in VARIANTS for s in ("mean", "top-5")),
             *baseline_averages(nearest, tasks),
+            cell(averages({t: {"mean": r} for t, r in round_trip.items()}, "mean")),
             baseline_averages(teacher, tasks)[0],
         ]
     )
     print_table(
         f"Test velocities, {split_size(largest)} training velocities (`{largest}`), method `{main}`: "
+        "the nearest zoo velocity's policies as they are and encoded and decoded by each seed's autoencoder; "
         "the teacher is the warm start every zoo policy was specialised from, run at the test velocity",
         header,
         rows,

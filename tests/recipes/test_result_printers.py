@@ -5,6 +5,7 @@ tests/recipes/fixtures, and every committed docs/results/gen_hyprl_*/ folder).""
 import importlib.util
 import json
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -225,6 +226,23 @@ def test_cheetah_vel_tables_from_the_smoke_run():
     assert rows["**average**"][-1] == f"{np.mean([np.mean(t['returns']) for t in teacher.values()]):.2f}"
     ablation = table_rows(printed, "Average return on the test velocities by number")
     assert len(ablation) == len(settings["SPLITS"].split())
+
+
+def test_cheetah_vel_autoencoder_column_is_the_mean_over_seeds(tmp_path):
+    folder = tmp_path / "results"
+    shutil.copytree(FIXTURES / "gen_hyprl_cheetah_vel_smoke", folder)
+    largest = json.loads((folder / "settings.json").read_text())["SPLITS"].split()[0]
+    per_seed = {0: {"task_2": [-10.0, -20.0], "task_7": [-30.0]}, 1: {"task_2": [-40.0], "task_7": [-50.0]}}
+    for seed, tasks in per_seed.items():
+        path = folder / "baselines" / largest / "paper" / f"seed{seed}" / "autoencoder.json"
+        path.parent.mkdir(parents=True)
+        data = {"baseline": "autoencoder", "tasks": {t: {"returns": r} for t, r in tasks.items()}}
+        path.write_text(json.dumps(data))
+    rows = table_rows(print_tables("cheetah_vel", folder), "Test velocities")
+    column = 6  # after HypFormer / w/o HypFormer (mean, top-5) and nearest-zoo (mean, best)
+    assert rows["task_2"][column] == expected_cell([-15.0, -40.0])
+    assert rows["task_7"][column] == expected_cell([-30.0, -50.0])
+    assert rows["**average**"][column] == expected_cell([-22.5, -45.0])
 
 
 @pytest.mark.parametrize("folder", COMMITTED, ids=[p.name for p in COMMITTED])
