@@ -2,10 +2,11 @@
 # Gen-HypRL on Cheetah-Vel (paper Table 4): one SAC zoo on the 35 training velocities with every checkpoint's own
 # rollout, then for each training split (35 velocities and the 10 / 20 / 25 ablation, nested), method and seed the
 # generator conditioned on the target velocity, zero-shot on the 5 test velocities (Prompt-DT tasks 2, 7, 15, 23,
-# 26), with and without HypFormer, average return over 200-step episodes through lerobot-eval. Beside it: the zoo's
-# policies of the nearest training velocity, and the warm-start teacher at the test velocity (the upper reference:
-# every zoo policy is that teacher specialised to one velocity; recipes/gen_hyprl_cheetah_vel_baselines.py), and the
-# nearest zoo policies encoded and decoded by each run's autoencoder (what its latent space keeps of the zoo).
+# 26), with and without HypFormer, average return over 200-step episodes through lerobot-eval, and on the training
+# velocities nearest to them (seen). Beside it: the zoo's policies of the nearest training velocity, those policies
+# encoded and decoded by each run's autoencoder (what its latent space keeps of the zoo), and the warm-start teacher
+# at the test velocity (the upper reference: every zoo policy is that teacher specialised to one velocity;
+# recipes/gen_hyprl_cheetah_vel_baselines.py).
 #
 # One run per split, method and seed, each resumable: a rerun skips every finished step and redoes an interrupted
 # one. Results are collected in RESULTS, where recipes/gen_hyprl_tables.py renders every table from them.
@@ -67,6 +68,11 @@ method_flags() {
   esac
 }
 
+nearest_tasks() {  # split -> its training velocities nearest to the test ones, comma-separated (nearest_zoo.json)
+  python -c 'import json, sys; tasks = json.load(open(sys.argv[1]))["tasks"].values()
+print(",".join(sorted({str(t["nearest_task"]) for t in tasks}, key=int)))' "$OUT/baselines/$1/nearest_zoo.json"
+}
+
 for split in $SPLITS; do
   [[ -f "$OUT/baselines/$split/nearest_zoo.json" ]] || python "$HERE/gen_hyprl_cheetah_vel_baselines.py" \
     nearest_zoo --zoo="$ZOO" --train="$split" --test $TEST_TASKS --output="$OUT/baselines/$split/nearest_zoo.json"
@@ -92,15 +98,18 @@ for split in $SPLITS; do
       [[ -f "$round_trip" ]] || python "$HERE/gen_hyprl_cheetah_vel_baselines.py" autoencoder --zoo="$ZOO" \
         --train="$split" --test $TEST_TASKS --policy_path="$previous/checkpoints/last/pretrained_model" \
         --output="$round_trip"
-      # 4. Zero-shot on the test velocities, one lerobot-eval per variant (reports each velocity).
-      for variant in hypformer generator; do
-        dir="$run/eval/test/$variant"
-        [[ -f "$dir/eval_info.json" ]] && continue
-        lerobot-eval --policy.path="$previous/checkpoints/last/pretrained_model" \
-          --policy.use_hypformer="$([[ $variant == hypformer ]] && echo true || echo false)" \
-          --policy.num_sampled_policies="$POLICIES" "${ENV[@]}" --env.render_size=64 \
-          --env.task="$(echo $TEST_TASKS | tr ' ' ,)" --eval.n_episodes="$POLICIES" --eval.batch_size="$EVAL_BATCH" \
-          --seed=1000 --output_dir="$dir"
+      # 4. Zero-shot on the test velocities, one lerobot-eval per variant (reports each velocity), and on the
+      #    training velocities nearest to them (seen: does the generator reproduce what it was trained on?).
+      for eval_split in test seen; do
+        tasks="$([[ $eval_split == test ]] && echo $TEST_TASKS | tr ' ' , || nearest_tasks "$split")"
+        for variant in hypformer generator; do
+          dir="$run/eval/$eval_split/$variant"
+          [[ -f "$dir/eval_info.json" ]] && continue
+          lerobot-eval --policy.path="$previous/checkpoints/last/pretrained_model" \
+            --policy.use_hypformer="$([[ $variant == hypformer ]] && echo true || echo false)" \
+            --policy.num_sampled_policies="$POLICIES" "${ENV[@]}" --env.render_size=64 --env.task="$tasks" \
+            --eval.n_episodes="$POLICIES" --eval.batch_size="$EVAL_BATCH" --seed=1000 --output_dir="$dir"
+        done
       done
     done
   done

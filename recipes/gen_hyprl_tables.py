@@ -366,6 +366,8 @@ def cheetah_vel(results: Results) -> None:
         rows,
     )
 
+    seen_table(results, runs / largest / main, f"{split_size(largest)} training velocities (`{largest}`)")
+
     header = [
         "training velocities",
         *(f"{VARIANTS[v]} mean" for v in VARIANTS),
@@ -408,6 +410,37 @@ def cheetah_vel(results: Results) -> None:
         f"Average return on the test velocities, every method (`{largest}`; `before`: "
         "--policy.pairing=task and the authors' MSE term)",
         header,
+        rows,
+    )
+
+
+def seen_table(results: Results, run: Path, split_name: str) -> None:
+    """The generator at the training velocities nearest the test ones (`eval/seen/`), beside the zoo's own
+    policies of those velocities: whether it reproduces what it was trained on."""
+    stats = {v: results.task_stats(run, "seen", v, "return") for v in VARIANTS}
+    tasks = sorted({t for s in stats.values() for t in s}, key=natural_order)
+    if not tasks:
+        return
+    zoo_tasks = results.zoo["tasks"] if results.zoo else {}
+    zoo = {f"task_{task}": data["mean_return"] for task, data in zoo_tasks.items()}
+    rows = [
+        [
+            task,
+            *(cell(stats[v].get(task, {}).get(s)) for v in VARIANTS for s in ("mean", "top-5")),
+            f"{np.mean(zoo[task]):.2f}" if task in zoo else "-",
+            f"{np.max(zoo[task]):.2f}" if task in zoo else "-",
+        ]
+        for task in tasks
+    ]
+    print_table(
+        f"Training velocities nearest the test ones (seen), {split_name}, method `{run.name}`: the generator "
+        "against the zoo policies of the same velocity",
+        [
+            "training velocity (return)",
+            *(f"{VARIANTS[v]} {s}" for v in VARIANTS for s in ("mean", "top-5")),
+            "zoo mean",
+            "zoo best",
+        ],
         rows,
     )
 

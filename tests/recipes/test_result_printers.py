@@ -245,6 +245,30 @@ def test_cheetah_vel_autoencoder_column_is_the_mean_over_seeds(tmp_path):
     assert rows["**average**"][column] == expected_cell([-22.5, -45.0])
 
 
+def test_cheetah_vel_seen_table_puts_the_generator_beside_the_zoo_of_the_same_velocity(tmp_path):
+    folder = tmp_path / "results"
+    shutil.copytree(FIXTURES / "gen_hyprl_cheetah_vel_smoke", folder)
+    largest = json.loads((folder / "settings.json").read_text())["SPLITS"].split()[0]
+    printed = print_tables("cheetah_vel", folder)
+    assert "(seen)" not in printed  # no run evaluated its training velocities
+    # The test evaluation's episodes relabelled as training velocities 1 and 8: the same cells, other rows.
+    for seed in (folder / "runs" / largest / "paper").glob("seed*"):
+        info = json.loads((seed / "eval" / "test" / "hypformer" / "eval_info.json").read_text())
+        for task in info["per_task"]:
+            task["task_id"] = {2: 1, 7: 8}[task["task_id"]]
+        (seed / "eval" / "seen" / "hypformer").mkdir(parents=True)
+        (seed / "eval" / "seen" / "hypformer" / "eval_info.json").write_text(json.dumps(info))
+    printed = print_tables("cheetah_vel", folder)
+    test, seen = table_rows(printed, "Test velocities"), table_rows(printed, "Training velocities nearest")
+    assert seen["task_1"][:2] == test["task_2"][:2] and seen["task_8"][:2] == test["task_7"][:2]
+    assert seen["task_1"][2] == "-"  # the generator alone was not evaluated there
+    zoo = json.loads((folder / "zoo_summary.json").read_text())["tasks"]
+    assert seen["task_8"][4:] == [
+        f"{np.mean(zoo['8']['mean_return']):.2f}",
+        f"{np.max(zoo['8']['mean_return']):.2f}",
+    ]
+
+
 @pytest.mark.parametrize("folder", COMMITTED, ids=[p.name for p in COMMITTED])
 def test_printers_render_the_committed_results(folder):
     domain = json.loads((folder / "settings.json").read_text())["domain"]
