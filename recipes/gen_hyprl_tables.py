@@ -79,14 +79,15 @@ PAPER_CHEETAH = {35: -29.6, 10: -33.44}  # Table 4, Gen-HypRL w/o HypFormer by n
 # ---------------------------------------------------------------------------------------------------
 def episode_scores(info_path: Path, metric: str) -> dict[str, list[float]]:
     """Per task, lerobot-eval's per-episode scores (success in %, or return) in episode order. A task is keyed
-    by its task group (a Meta-World task) or, where one group holds several tasks (Cheetah-Vel),
-    task_<task_id>.
+    by its task group where that names it (a Meta-World task), else task_<task_id> (Cheetah-Vel, whose groups
+    are --env.task's items: a split of several velocities, or one velocity's index).
     """
     tasks = read_eval_info(info_path)
     groups = [task.group for task in tasks]
     scores: dict[str, list[float]] = {}
     for task in tasks:
-        key = task.group if len(set(groups)) == len(groups) else f"task_{task.task_id}"
+        named = len(set(groups)) == len(groups) and task.group != str(task.task_id)
+        key = task.group if named else f"task_{task.task_id}"
         values = [100.0 * s for s in task.successes] if metric == "success" else list(task.sum_rewards)
         scores.setdefault(key, []).extend(values)
     return scores
@@ -366,7 +367,9 @@ def cheetah_vel(results: Results) -> None:
         rows,
     )
 
-    seen_table(results, runs / largest / main, f"{split_size(largest)} training velocities (`{largest}`)")
+    split_name = f"{split_size(largest)} training velocities (`{largest}`)"
+    for method in methods:
+        seen_table(results, runs / largest / method, split_name)
 
     header = [
         "training velocities",

@@ -55,8 +55,13 @@ def test_eval_episodes_are_keyed_by_task_and_summarised_per_sampled_policy(tmp_p
     cheetah = write_eval_info(
         tmp_path / "cheetah", [("cheetah_vel", 2, [-10.0, -30.0]), ("cheetah_vel", 15, [-5.0])]
     )
+    # --env.task=2,15 makes one group per velocity, named by its index.
+    cheetah_by_index = write_eval_info(
+        tmp_path / "cheetah_by_index", [("2", 2, [-10.0, -30.0]), ("15", 15, [-5.0])]
+    )
     metaworld = write_eval_info(tmp_path / "mw", [("drawer-close-v3", 0, [1.0]), ("reach-v3", 0, [0.0])])
     assert tables.episode_scores(cheetah, "return") == {"task_2": [-10.0, -30.0], "task_15": [-5.0]}
+    assert tables.episode_scores(cheetah_by_index, "return") == tables.episode_scores(cheetah, "return")
     assert tables.episode_scores(metaworld, "return") == {"drawer-close-v3": [1.0], "reach-v3": [0.0]}
     assert sorted(["task_15", "task_2"], key=tables.natural_order) == ["task_2", "task_15"]
     # Episode e ran sampled policy e mod K: per-policy means, then the mean and the best k over policies.
