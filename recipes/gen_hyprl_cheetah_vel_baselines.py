@@ -50,7 +50,7 @@ def nearest_zoo_returns(
     """Per test task: the nearest training task and the return of each of its zoo policies at the test
     velocity; with `policy_path`, of each of them after that checkpoint's autoencoder encoded and decoded
     it."""
-    autoencode = round_trip(policy_path) if policy_path else None
+    autoencode = round_trip(policy_path, zoo) if policy_path else None
     train_tasks = resolve_task_indices(train)
     measure = evaluator(zoo, episodes, seed)
     results = {}
@@ -75,11 +75,17 @@ def nearest_zoo_returns(
     return results
 
 
-def round_trip(policy_path: str):
+def round_trip(policy_path: str, zoo: PolicyZoo):
     """zoo weights -> the same policies through the checkpoint's parameter autoencoder (encode, decode)."""
     from lerobot_policy_hyper.gen_hyprl.modeling_gen_hyprl import GenHypRLPolicy
 
     policy = GenHypRLPolicy.from_pretrained(policy_path).eval()
+    if policy.config.zoo_architecture != zoo.architecture:
+        raise SystemExit(
+            f"--policy_path: {policy_path} was trained on a zoo of policies "
+            f"{policy.config.zoo_architecture}, --zoo={zoo.root} holds {zoo.architecture}; expected a "
+            "checkpoint trained on --zoo."
+        )
 
     def autoencode(weights):
         with torch.no_grad():

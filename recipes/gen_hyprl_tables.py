@@ -373,6 +373,7 @@ def cheetah_vel(results: Results) -> None:
 
     header = [
         "training velocities",
+        "method",
         *(f"{VARIANTS[v]} mean" for v in VARIANTS),
         "nearest-zoo mean",
         "teacher",
@@ -380,21 +381,25 @@ def cheetah_vel(results: Results) -> None:
     ]
     rows = []
     for split in splits:
-        split_stats = {v: results.task_stats(runs / split / main, "test", v, "return") for v in VARIANTS}
         split_nearest_path = results.root / "baselines" / split / "nearest_zoo.json"
         split_nearest = baseline_returns(split_nearest_path) if split_nearest_path.is_file() else {}
-        rows.append(
-            [
-                f"{split_size(split)} (`{split}`)",
-                *(cell(averages(split_stats[v], "mean")) for v in VARIANTS),
-                baseline_averages(split_nearest, tasks)[0],
-                baseline_averages(teacher, tasks)[0],
-                str(PAPER_CHEETAH.get(split_size(split), "-")),
-            ]
-        )
+        for method in results.methods(runs / split):
+            split_stats = {
+                v: results.task_stats(runs / split / method, "test", v, "return") for v in VARIANTS
+            }
+            rows.append(
+                [
+                    f"{split_size(split)} (`{split}`)",
+                    f"`{method}`",
+                    *(cell(averages(split_stats[v], "mean")) for v in VARIANTS),
+                    baseline_averages(split_nearest, tasks)[0],
+                    baseline_averages(teacher, tasks)[0],
+                    str(PAPER_CHEETAH.get(split_size(split), "-")),
+                ]
+            )
     print_table(
-        f"Average return on the test velocities by number of training velocities (paper Table 4), method "
-        f"`{main}`",
+        "Average return on the test velocities by number of training velocities (paper Table 4), every "
+        "method run on each split",
         header,
         rows,
     )

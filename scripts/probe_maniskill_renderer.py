@@ -1,7 +1,7 @@
 """Probe whether ManiSkill 3 renders here (SAPIEN's Vulkan renderer on a CPU needs Mesa >= 25 lavapipe).
 
-Writes the verdict to the file named by argv[1]: `ok`, or `unavailable: <the error>`. The test suite's `maniskill`
-group runs when it says ok and reports the recorded error when it does not (tests/conftest.py).
+Writes the verdict to the file named by argv[1]: `ok`, or `unavailable: <the error>`. The test suite's
+`maniskill` group runs when it says ok and reports the recorded error when it does not (tests/conftest.py).
 """
 
 import sys
@@ -13,8 +13,13 @@ def probe() -> str:
         import gymnasium as gym
         import mani_skill.envs  # noqa: F401  registers the ManiSkill tasks
 
-        env = gym.make("PickCube-v1", obs_mode="rgb", sim_backend="cpu", render_backend="cpu",
-                       sensor_configs=dict(width=32, height=32))
+        env = gym.make(
+            "PickCube-v1",
+            obs_mode="rgb",
+            sim_backend="cpu",
+            render_backend="cpu",
+            sensor_configs=dict(width=32, height=32),
+        )
         obs, _ = env.reset(seed=0)
         image = obs["sensor_data"]["base_camera"]["rgb"]
         env.close()

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import SMALL_DETACH_OVERRIDES, SMALL_GEN_HYPRL_OVERRIDES, make_tiny_dataset
+from conftest import REPO_ROOT, SMALL_DETACH_OVERRIDES, SMALL_GEN_HYPRL_OVERRIDES, make_tiny_dataset
 
 BIN = Path(sys.executable).parent
 ENV = {
@@ -135,25 +135,27 @@ def world(tmp_path_factory) -> World:
     )
     p["hyper_lora_other_keys"] = with_weights_of(p["hyper_lora"], p["detach"], w.root / "hyper_lora_other")
 
-    p["zoo"] = w.root / "zoo"
-    argv = sys.argv
-    sys.argv = [
-        "lerobot-hyper-zoo",
-        "--source=bc",
-        "--dataset.repo_id=local/tiny",
-        f"--dataset.root={p['clean']}",
-        f"--output_dir={p['zoo']}",
-        "--steps=20",
-        "--save_from_step=20",
-        "--save_every=20",
-        "--seeds_per_task=1",
-        "--hidden_dim=8",
-        "--image_size=4",
-    ]
-    try:
-        zoo_main()
-    finally:
-        sys.argv = argv
+    # Two zoos of behaviour-cloned policies, of two widths: a checkpoint of one does not fit the other.
+    for name, hidden_dim in (("zoo", 8), ("wide_zoo", 16)):
+        p[name] = w.root / name
+        argv = sys.argv
+        sys.argv = [
+            "lerobot-hyper-zoo",
+            "--source=bc",
+            "--dataset.repo_id=local/tiny",
+            f"--dataset.root={p['clean']}",
+            f"--output_dir={p[name]}",
+            "--steps=20",
+            "--save_from_step=20",
+            "--save_every=20",
+            "--seeds_per_task=1",
+            f"--hidden_dim={hidden_dim}",
+            "--image_size=4",
+        ]
+        try:
+            zoo_main()
+        finally:
+            sys.argv = argv
     p["nan_zoo"] = w.root / "nan_zoo"
     shutil.copytree(p["zoo"], p["nan_zoo"])
     first = sorted((p["nan_zoo"] / "policies").rglob("*.safetensors"))[0]
@@ -508,6 +510,20 @@ CASES = [
         lambda w: train_args(w, "clean", *gen_hyprl(w, "nan_zoo")),
         "contains NaN or inf values; expected finite weights in the zoo at",
         left=no_checkpoint,
+    ),
+    Case(
+        "cheetah_vel-baseline-autoencoder-of-another-zoo",
+        "python",
+        lambda w: [
+            REPO_ROOT / "recipes" / "gen_hyprl_cheetah_vel_baselines.py",
+            "autoencoder",
+            f"--zoo={w.wide_zoo}",
+            "--train=train",
+            f"--policy_path={w.gen_hyprl}",
+            f"--output={w.out / 'autoencoder.json'}",
+        ],
+        "--policy_path: ",
+        left=nothing_at("autoencoder.json"),
     ),
     Case(
         "train-gen_hyprl-loss-overflows",

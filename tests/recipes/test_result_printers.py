@@ -229,8 +229,18 @@ def test_cheetah_vel_tables_from_the_smoke_run():
         assert rows["**average**"][column] == expected_cell(values)
     teacher = json.loads((folder / "baselines" / "teacher.json").read_text())["tasks"]
     assert rows["**average**"][-1] == f"{np.mean([np.mean(t['returns']) for t in teacher.values()]):.2f}"
-    ablation = table_rows(printed, "Average return on the test velocities by number")
-    assert len(ablation) == len(settings["SPLITS"].split())
+    # One row per split and method, each from that split's own runs.
+    ablation = [row[:3] for row in table_lines(printed, "Average return on the test velocities by number")]
+    expected = []
+    for split in settings["SPLITS"].split():
+        for method in ("paper", "before"):
+            seeds = sorted((folder / "runs" / split / method).glob("seed*"))
+            values = [
+                mean_over_tasks(s / "eval" / "test" / "hypformer" / "eval_info.json", "sum_rewards", 1)
+                for s in seeds
+            ]
+            expected.append([f"{len(split.split(','))} (`{split}`)", f"`{method}`", expected_cell(values)])
+    assert ablation == expected
 
 
 def test_cheetah_vel_autoencoder_column_is_the_mean_over_seeds(tmp_path):
