@@ -521,7 +521,21 @@ def without_video_paths(data):
 
 def collect(domain: str, out: Path, results: Path, settings: list[str]) -> None:
     """Copy a recipe's raw results (eval_info.json, latent_pca.json, baselines) into `results`, with the zoo's
-    summary and the recipe's settings."""
+    summary and the recipe's settings. A folder holding results of other settings is refused before anything
+    is copied; of other splits only, it keeps them (SPLITS lists both)."""
+    values = {"domain": domain, **dict(item.split("=", 1) for item in settings)}
+    settings_path = results / "settings.json"
+    if settings_path.is_file():
+        earlier = json.loads(settings_path.read_text())
+        for key, value in values.items():
+            if key != "SPLITS" and key in earlier and earlier[key] != value:
+                raise SystemExit(
+                    f"{key}={value}: {results} holds results made with {key}={earlier[key]}; expected the "
+                    "same settings, or another RESULTS folder for these."
+                )
+        if "SPLITS" in values:
+            splits = [*earlier.get("SPLITS", "").split(), *values["SPLITS"].split()]
+            values["SPLITS"] = " ".join(dict.fromkeys(splits))
     results.mkdir(parents=True, exist_ok=True)
     patterns = [
         "runs/**/eval_info.json",
@@ -538,8 +552,7 @@ def collect(domain: str, out: Path, results: Path, settings: list[str]) -> None:
             else:
                 shutil.copyfile(path, target)
     (results / "zoo_summary.json").write_text(json.dumps(zoo_summary(out / "zoo"), indent=2))
-    values = dict(item.split("=", 1) for item in settings)
-    (results / "settings.json").write_text(json.dumps({"domain": domain, **values}, indent=2))
+    settings_path.write_text(json.dumps(values, indent=2))
     print(f"collected {domain} results into {results}")
 
 

@@ -85,6 +85,28 @@ def test_own_task_rate_counts_generated_latents_nearest_to_their_own_task():
     assert result["a"]["other_distance"] == pytest.approx((2 * 9**2) ** 0.5)
 
 
+def test_collect_keeps_earlier_splits_and_refuses_other_settings(tmp_path):
+    collect = recipe_module("gen_hyprl_tables").collect
+    out, results = tmp_path / "out", tmp_path / "results"
+    (out / "zoo").mkdir(parents=True)
+    entry = {"task": "1", "instruction": "run", "success": False, "mean_return": -5.0, "task_parameter": 1}
+    (out / "zoo" / "manifest.json").write_text(json.dumps({"architecture": {}, "entries": [entry]}))
+    run = write_eval_info(out / "runs" / "train_10" / "paper" / "seed0" / "eval" / "test" / "hypformer", [])
+    collect("cheetah_vel", out, results, ["SPLITS=train", "STEPS=2000"])
+    collect("cheetah_vel", out, results, ["SPLITS=train_10 train", "STEPS=2000"])
+    assert json.loads((results / "settings.json").read_text()) == {
+        "domain": "cheetah_vel",
+        "SPLITS": "train train_10",
+        "STEPS": "2000",
+    }
+    assert (results / run.relative_to(out)).is_file()
+    shutil.rmtree(results / "runs")
+    with pytest.raises(SystemExit, match="STEPS=10: .* holds results made with STEPS=2000"):
+        collect("cheetah_vel", out, results, ["SPLITS=train", "STEPS=10"])
+    assert json.loads((results / "settings.json").read_text())["STEPS"] == "2000"
+    assert not (results / "runs").exists()  # refused before anything was copied
+
+
 def test_split_episodes_select_the_splits_velocities(tmp_path):
     split_episodes = recipe_module("zoo_split_episodes").split_episodes
     root = tmp_path / "rollouts"
