@@ -203,7 +203,10 @@ def plot_learning_curves(
 
 
 def results_tables(results: Path, plot_dir: Path | None = None) -> str:
-    bases = sorted(p for p in results.iterdir() if p.is_dir()) if results.is_dir() else []
+    # A base whose runs have no evaluation yet (its recipe still training it) has no table.
+    bases = sorted(
+        p for p in (results.iterdir() if results.is_dir() else []) if any(p.glob("*/seed*/*/eval_info.json"))
+    )
     if not bases:
         raise FileNotFoundError(f"No <base>/<method>/seed<k>/<split>/eval_info.json under {results}.")
     return "\n\n".join(base_tables(base, plot_dir) for base in bases)

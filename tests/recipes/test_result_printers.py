@@ -348,3 +348,19 @@ def test_page_option_replaces_only_its_block_and_names_a_bad_page(tmp_path):
         assert failed.returncode != 0
         assert failed.stderr.strip().splitlines()[-1].startswith(f"ValueError: --page={bad}")
         assert message in failed.stderr.strip().splitlines()[-1]
+
+
+def test_hyper_lora_tables_leave_out_a_base_with_no_evaluation_yet(tmp_path):
+    results_tables = recipe_module("hyper_lora_results").results_tables
+    committed = REPO_ROOT / "docs" / "results" / "hyper_lora_da"
+    folder = tmp_path / "hyper_lora_da"
+    shutil.copytree(committed, folder, ignore=shutil.ignore_patterns("act"))
+    # What the recipe has written for a base before its first evaluation.
+    training = folder / "act" / "pretrained" / "seed1000"
+    training.mkdir(parents=True)
+    (training / "trainable_parameters.json").write_text(json.dumps({"trainable_parameters": 0}))
+    (folder / "act" / "parameter_match.json").write_text("{}")
+    printed = results_tables(folder)
+    assert "## act base" not in printed and printed.startswith("## detach base")
+    with pytest.raises(FileNotFoundError, match="No <base>/<method>"):
+        results_tables(folder / "act")
