@@ -96,11 +96,14 @@ def curve_seed(base_dir: Path, methods: list[str]) -> str | None:
     return min(seeds, key=lambda s: int(s.removeprefix("seed"))) if seeds else None
 
 
+def evaluated_methods(base_dir: Path) -> list[str]:
+    """The methods of a base with at least one evaluation (a method still training has none yet)."""
+    found = [p.name for p in base_dir.iterdir() if p.is_dir() and any(p.glob("seed*/*/eval_info.json"))]
+    return ordered(found, METHOD_ORDER)
+
+
 def base_tables(base_dir: Path, plot_dir: Path | None) -> str:
-    methods = ordered(
-        [p.name for p in base_dir.iterdir() if p.is_dir() and any(p.glob("seed*/*/eval_info.json"))],
-        METHOD_ORDER,
-    )
+    methods = evaluated_methods(base_dir)
     if not methods:
         raise FileNotFoundError(f"No <method>/seed<k>/<split>/eval_info.json under {base_dir}.")
     records = {m: parameter_records(base_dir / m) for m in methods}
@@ -205,7 +208,7 @@ def plot_learning_curves(
 def results_tables(results: Path, plot_dir: Path | None = None) -> str:
     # A base whose runs have no evaluation yet (its recipe still training it) has no table.
     bases = sorted(
-        p for p in (results.iterdir() if results.is_dir() else []) if any(p.glob("*/seed*/*/eval_info.json"))
+        p for p in (results.iterdir() if results.is_dir() else []) if p.is_dir() and evaluated_methods(p)
     )
     if not bases:
         raise FileNotFoundError(f"No <base>/<method>/seed<k>/<split>/eval_info.json under {results}.")

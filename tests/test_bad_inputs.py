@@ -522,7 +522,7 @@ CASES = [
             f"--policy_path={w.gen_hyprl}",
             f"--output={w.out / 'autoencoder.json'}",
         ],
-        "--policy_path: ",
+        "; expected a checkpoint trained on --zoo.",
         left=nothing_at("autoencoder.json"),
     ),
     Case(
